@@ -1,0 +1,17 @@
+"""eventgeom: absolute pose and velocity of an event camera from known 3D lines.
+
+Data model (see ``DESIGN.md``): :class:`Pose` (world to camera, ``X_c = R X_w + t``),
+:class:`Velocity`, :class:`Lines3D` (Plücker), :class:`PinholeCamera`, :class:`Observations`
+(slices and events, struct of arrays). Solvers live in :mod:`eventgeom.solvers`.
+"""
+
+from .camera import PinholeCamera
+from .errors import DegenerateError
+from .geometry import Pose, Velocity
+from .lines import Lines3D
+from .observations import Observations
+from .paths import data_dir, dataset_dir
+
+__all__ = ["Pose", "Velocity", "Lines3D", "PinholeCamera", "Observations", "DegenerateError",
+           "data_dir", "dataset_dir"]
+__version__ = "0.1.0"

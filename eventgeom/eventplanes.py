@@ -1,0 +1,107 @@
+"""Event-plane normals from event bearings.
+
+The events of one line in one short window lie (up to noise) on the image line ``m_c``; the
+plane through the camera centre and that image line has normal ``n ~ m_c``. Two fits:
+
+``"svd"`` (default)
+    Total least squares: the right singular vector of the stacked bearings ``[h_1; ...; h_k]``
+    with the smallest singular value (the eigenvector of ``sum h h'`` with the smallest
+    eigenvalue, computed for all slices at once with a batched ``eigh``). Exact for noise-free
+    data and defined for every line orientation.
+
+``"reference"``
+    The reference implementation's fit, ported faithfully: an ordinary least-squares line
+    ``y = a x + b`` (a degree-1 polynomial fit of ``y`` on ``x``) through the events, then the
+    normal of the plane through the camera centre and that line as the mean of the normalised
+    cross products of bearings on it. Since all those bearings lie on one fitted line the mean is
+    the plane normal ``(a, -1, b)`` (signs aligned), which is what we return. It inherits the
+    reference's failures: an exactly horizontal fitted line (``a == 0``) gives a NaN normal (the
+    reference evaluates points ``x = (y - b) / a``), and an exactly vertical one (all ``x``
+    equal) makes the fit singular; MATLAB's QR-based ``polyfit`` then returns a huge slope whose
+    line is the right one, ``x = c``, so we return ``(1, 0, -c)`` there (``numpy.polyfit``,
+    minimum-norm, would give a line 90 degrees off). OLS is biased for steep lines under noise.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._checks import as_array, as_index
+from .errors import DegenerateError
+
+__all__ = ["fit_normals", "fit_normals_svd", "fit_normals_reference"]
+
+Array = NDArray[np.float64]
+
+
+def _check(bearings: Any, event_slice: Any, n_slices: int) -> tuple[Array, NDArray[np.int64]]:
+    h = as_array(bearings, "bearings", (None, 3))
+    es = as_index(event_slice, "event_slice", n_slices)
+    if es.shape[0] != h.shape[0]:
+        raise ValueError(f"event_slice must have {h.shape[0]} entries, found {es.shape[0]}")
+    counts = np.bincount(es, minlength=n_slices)
+    few = np.flatnonzero(counts < 2)
+    if few.size:
+        raise DegenerateError(f"an event plane needs >= 2 events; slice(s) {few[:10].tolist()} "
+                              f"have {counts[few[:10]].tolist()}")
+    return h, es
+
+
+def fit_normals_svd(bearings: Any, event_slice: Any, n_slices: int) -> Array:
+    """Total-least-squares event-plane normals, one per slice.
+
+    Parameters
+    ----------
+    bearings : array-like, shape (E, 3)
+    event_slice : array-like of int, shape (E,)
+    n_slices : int
+
+    Returns
+    -------
+    n : ndarray, shape (n_slices, 3), unit normals.
+    """
+    h, es = _check(bearings, event_slice, n_slices)
+    scale = np.linalg.norm(h, axis=1, keepdims=True)
+    hn = h / scale  # unit bearings: every event weighs the same, better conditioned
+    M = np.zeros((n_slices, 9))
+    np.add.at(M, es, (hn[:, :, None] * hn[:, None, :]).reshape(-1, 9))
+    _, V = np.linalg.eigh(M.reshape(n_slices, 3, 3))
+    return V[:, :, 0]
+
+
+def fit_normals_reference(bearings: Any, event_slice: Any, n_slices: int) -> Array:
+    """The reference's polynomial-fit normals (see the module docstring), NaN where it fails."""
+    h, es = _check(bearings, event_slice, n_slices)
+    x, y = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
+    cnt = np.bincount(es, minlength=n_slices).astype(float)
+
+    def s(w: Array) -> Array:
+        return np.bincount(es, weights=w, minlength=n_slices)
+
+    mx, my = s(x) / cnt, s(y) / cnt
+    dx, dy = x - mx[es], y - my[es]
+    sxx, sxy = s(dx * dx), s(dx * dy)
+    xscale = np.maximum(np.abs(mx), 1.0)
+    vertical = sxx <= (1e-12 * xscale) ** 2 * cnt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = sxy / sxx
+        b = my - a * mx
+        n = np.stack([a, -np.ones(n_slices), b], axis=1)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n[a == 0.0] = np.nan  # reference: x = (y - b) / a is 0/0 for a horizontal fitted line
+    v = np.flatnonzero(vertical)
+    n[v] = np.stack([np.ones(v.size), np.zeros(v.size), -mx[v]], axis=1)
+    n[v] /= np.linalg.norm(n[v], axis=1, keepdims=True)
+    return n
+
+
+def fit_normals(bearings: Any, event_slice: Any, n_slices: int, method: str = "svd") -> Array:
+    """Event-plane normals by ``method`` ``"svd"`` or ``"reference"``; shape (n_slices, 3)."""
+    if method == "svd":
+        return fit_normals_svd(bearings, event_slice, n_slices)
+    if method == "reference":
+        return fit_normals_reference(bearings, event_slice, n_slices)
+    raise ValueError(f"normal_fit must be 'svd' or 'reference', found {method!r}")

@@ -1,0 +1,99 @@
+"""3D lines in Plücker coordinates.
+
+A world line through point ``p`` with unit direction ``d`` has moment ``m = p x d``. Under a pose
+``X_c = R X_w + t`` it becomes ``d_c = R d``, ``m_c = R m + [t]x R d``; its image line in
+normalised coordinates is ``m_c`` (every bearing ``h`` of the line satisfies ``h . m_c = 0``), and
+``m_c`` is the normal of the plane through the camera centre and the line (the event plane).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._checks import as_array
+from .errors import DegenerateError
+
+if TYPE_CHECKING:
+    from .geometry import Pose
+
+__all__ = ["Lines3D"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Lines3D:
+    """``L`` lines in Plücker coordinates.
+
+    Attributes
+    ----------
+    d : ndarray, shape (L, 3)
+        Unit directions (normalised on construction; zero directions raise).
+    m : ndarray, shape (L, 3)
+        Moments ``m = p x d``; must satisfy ``d . m = 0`` (checked to 1e-9 relative).
+    """
+
+    d: Array
+    m: Array
+
+    def __post_init__(self) -> None:
+        d = as_array(self.d, "d", (None, 3))
+        m = as_array(self.m, "m", (None, 3))
+        if d.shape != m.shape:
+            raise ValueError(f"d and m must have the same shape, found {d.shape} and {m.shape}")
+        nd = np.linalg.norm(d, axis=1)
+        if np.any(nd == 0):
+            raise DegenerateError(f"d: {int(np.sum(nd == 0))} line(s) have a zero direction")
+        d, m = d / nd[:, None], m / nd[:, None]
+        scale = np.maximum(np.linalg.norm(m, axis=1), 1.0)
+        if np.any(np.abs(np.sum(d * m, axis=1)) > 1e-9 * scale):
+            raise ValueError("d and m violate the Plücker constraint d . m = 0")
+        object.__setattr__(self, "d", d)
+        object.__setattr__(self, "m", m)
+
+    @classmethod
+    def from_endpoints(cls, P: Any, Q: Any) -> Lines3D:
+        """Lines through ``P[i]`` and ``Q[i]``, shapes (L, 3); ``d = (Q - P)/|Q - P|``, ``m = P x d``.
+
+        Raises
+        ------
+        DegenerateError
+            If a segment has zero length.
+        """
+        P = as_array(P, "P", (None, 3))
+        Q = as_array(Q, "Q", (None, 3))
+        if P.shape != Q.shape:
+            raise ValueError(f"P and Q must have the same shape, found {P.shape} and {Q.shape}")
+        D = Q - P
+        n = np.linalg.norm(D, axis=1)
+        tol = 1e-12 * np.maximum(1.0, np.maximum(np.linalg.norm(P, axis=1), np.linalg.norm(Q, axis=1)))
+        bad = np.flatnonzero(n <= tol)
+        if bad.size:
+            raise DegenerateError(f"zero-length segment(s) at index {bad.tolist()}: P == Q")
+        d = D / n[:, None]
+        return cls(d, np.cross(P, d))
+
+    def __len__(self) -> int:
+        return self.d.shape[0]
+
+    def subset(self, idx: Any) -> Lines3D:
+        """The lines ``idx`` (indices or boolean mask)."""
+        return Lines3D(self.d[idx], self.m[idx])
+
+    def closest_points(self) -> Array:
+        """Point of each line closest to the origin, ``d x m``, shape (L, 3)."""
+        return np.cross(self.d, self.m)
+
+    def transform(self, pose: Pose) -> Lines3D:
+        """Lines in the frame ``pose`` maps to: ``d' = R d``, ``m' = R m + [t]x R d``."""
+        d_c = self.d @ pose.R.T
+        return Lines3D(d_c, self.m @ pose.R.T + np.cross(pose.t, d_c))
+
+    def image_lines(self, pose: Pose) -> Array:
+        """Unnormalised image lines ``m_c`` (normalised coordinates), shape (L, 3)."""
+        d_c = self.d @ pose.R.T
+        return self.m @ pose.R.T + np.cross(pose.t, d_c)
