@@ -26,7 +26,8 @@ from scipy.spatial.transform import Rotation
 from ._checks import as_array
 
 __all__ = [
-    "skew", "unskew", "so3_exp", "so3_log", "so3_left_jacobian", "cayley_to_R",
+    "skew", "unskew", "cross3", "so3_exp", "so3_rotate", "so3_left_jacobian_T_apply", "so3_log",
+    "so3_left_jacobian", "cayley_to_R",
     "cayley_unnormalised", "R_to_cayley", "rot_zyx", "project_to_SO3", "Pose", "Velocity",
 ]
 
@@ -80,6 +81,50 @@ def so3_exp(phi: Any) -> Array:
     b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - np.cos(ths)) / ths**2)
     K = skew(phi)
     return np.eye(3) + a * K + b * (K @ K)
+
+
+def cross3(a: Array, b: Array) -> Array:
+    """``a x b`` for float arrays of shape (..., 3) (broadcast); a fast unchecked ``np.cross``."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _coeffs(phi: Array) -> tuple[Array, Array, Array]:
+    """sin(th)/th, (1-cos th)/th^2, (th - sin th)/th^3 for rotation vectors (...,3), series near 0."""
+    th2 = np.einsum("...i,...i->...", phi, phi)
+    small = th2 < 1e-6
+    if not np.any(small):
+        th = np.sqrt(th2)
+        s = np.sin(th)
+        return s / th, (1.0 - np.cos(th)) / th2, (th - s) / (th2 * th)
+    th2s = np.where(small, 1.0, th2)
+    ths = np.sqrt(th2s)
+    s, c = np.sin(ths), np.cos(ths)
+    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, s / ths)
+    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - c) / th2s)
+    g = np.where(small, 1.0 / 6.0 - th2 / 120.0 + th2 * th2 / 5040.0, (ths - s) / (th2s * ths))
+    return a, b, g
+
+
+def so3_rotate(phi: Array, x: Array) -> Array:
+    """``exp([phi]x) x`` without forming matrices (vector Rodrigues), shapes (..., 3) broadcast.
+
+    Unchecked fast path for inner loops: pass float arrays of matching trailing shape.
+    """
+    a, b, _ = _coeffs(phi)
+    px = cross3(phi, x)
+    return x + a[..., None] * px + b[..., None] * cross3(phi, px)
+
+
+def so3_left_jacobian_T_apply(phi: Array, u: Array) -> Array:
+    """``J_l(phi)' u`` without forming matrices, shapes (..., 3) broadcast (unchecked fast path).
+
+    ``J_l = I + b [phi]x + g [phi]x^2`` so ``J_l' u = u - b phi x u + g phi x (phi x u)``.
+    """
+    _, b, g = _coeffs(phi)
+    pu = cross3(phi, u)
+    return u - b[..., None] * pu + g[..., None] * cross3(phi, pu)
 
 
 def so3_left_jacobian(phi: Any) -> Array:
@@ -190,7 +235,7 @@ class Pose:
     def __post_init__(self) -> None:
         R = as_array(self.R, "R", (3, 3))
         t = as_array(self.t, "t", (3,))
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
             raise ValueError("R must be a rotation matrix (R'R = I, det R = +1)")
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)

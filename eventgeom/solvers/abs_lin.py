@@ -1,0 +1,112 @@
+"""abs_lin: linear absolute pose from orthogonality ``n.(R d) = 0`` and collinearity
+``h.(R m) + h.(E d) = 0`` rows, ``E = [t]x R``.
+
+Method
+------
+Stack one orthogonality row ``(d (x) n)`` per slice and one collinearity row
+``[m (x) h, d (x) h]`` per event into ``M [vec R; vec E] = 0`` (18 unknowns up to scale).
+The null vector of ``M`` (right singular vector with the smallest singular value, computed
+from the 18 x 18 QR factor of ``M``) holds ``vec R`` and ``vec E``; ``vec R`` is eliminated
+(discarded: it is not a rotation under noise) and ``E`` is taken from the null vector. (We
+measured the alternative, eliminating ``vec R`` by a Schur complement before the SVD: slightly
+less accurate, 0.54 vs 0.51 degrees median on the reference protocol.) ``E`` is decomposed
+into its two rotation candidates (``U W V'`` and ``U W' V'``, the twisted pair), ``t`` is
+recovered for each by linear least squares on the collinearity rows, and the candidates are
+ranked by the pose cost (:mod:`eventgeom.solvers._common`). With ``refine=True`` (default) the
+best candidate is polished by Levenberg-Marquardt on every event's point-to-line distance and
+the orthogonality residuals.
+
+Minimal data
+------------
+``vec R, vec E`` has 17 degrees of freedom up to scale. A line seen at one instant contributes
+one orthogonality row and two independent collinearity rows (its events lie on one image line:
+``h`` spans a 2-D space, whatever the number of events), i.e. 3 equations, so **6 lines** with
+**2 events each** (18 >= 17 equations) are needed; 5 lines give 15 < 17 and a null space of
+dimension >= 3. More slices of the same lines at the same instant add no independent equation
+(noise-free). All slices of ``obs`` are treated as one instant: pass ``obs.window(k)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..constraints import collinearity_rows, orthogonality_rows
+from ..errors import DegenerateError
+from ..geometry import Pose
+from ..lines import Lines3D
+from ..observations import Observations
+from ._common import ORTH_WEIGHT, SolveInfo, check_problem, rank_poses, refine_pose, translation_lsq
+
+__all__ = ["abs_lin", "MIN_LINES"]
+
+MIN_LINES = 6
+_W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rotations_from_E(E: np.ndarray) -> list[np.ndarray]:
+    U, _, Vt = np.linalg.svd(E)
+    out = []
+    for W in (_W, _W.T):
+        R = U @ W @ Vt
+        if np.linalg.det(R) < 0:
+            R = -R
+        out.append(R)
+    return out
+
+
+def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info: bool = False,
+            orth_weight: float = ORTH_WEIGHT) -> Any:
+    """Linear absolute pose (R, t) from one instant's slices and events.
+
+    Parameters
+    ----------
+    lines : Lines3D
+        World lines; ``obs.slice_line`` indexes into them.
+    obs : Observations
+        Slices and events treated as one instant (e.g. ``scene.obs.window(0)``).
+    refine : bool
+        Polish the best candidate by Levenberg-Marquardt (default True).
+    return_info : bool
+        Also return a :class:`~eventgeom.solvers.SolveInfo`.
+    orth_weight : float
+        Weight of the orthogonality rows in the ranking cost and the polish.
+
+    Returns
+    -------
+    list of Pose
+        Both rotation candidates of ``E`` with their least-squares ``t``, best first by the pose
+        cost (the first one polished when ``refine``). ``(poses, info)`` with ``return_info``.
+
+    Raises
+    ------
+    DegenerateError
+        Fewer than 6 distinct lines with >= 2 events, or a rank-deficient system (e.g.
+        parallel or concurrent lines).
+    """
+    check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES)
+    A_o = orthogonality_rows(lines, obs)
+    A_c = collinearity_rows(lines, obs)
+    M = np.zeros((A_o.shape[0] + A_c.shape[0], 18))
+    M[: A_o.shape[0], :9] = A_o
+    M[A_o.shape[0]:] = A_c
+    # QR compresses the rows (same right singular vectors), then the SVD of the 18 x 18 factor.
+    T = np.linalg.qr(M, mode="r")
+    _, sv, Vt = np.linalg.svd(T)
+    cond = float(sv[0] / sv[-2]) if sv[-2] > 0 else float("inf")
+    if not np.isfinite(cond) or cond > 1e12:
+        raise DegenerateError("abs_lin: the linear system is rank deficient (null space of "
+                              "dimension > 1): lines parallel, concurrent or too few")
+    E = Vt[-1, 9:].reshape(3, 3, order="F")
+    poses = []
+    for R in _rotations_from_E(E):
+        t, _ = translation_lsq(lines, obs, R)
+        poses.append(Pose(R, t))
+    poses, costs = rank_poses(lines, obs, poses, orth_weight)
+    if refine:
+        poses[0] = refine_pose(lines, obs, poses[0], orth_weight)
+        poses, costs = rank_poses(lines, obs, poses, orth_weight)
+    if return_info:
+        return poses, SolveInfo(costs, cond, 2, {"singular_values": sv})
+    return poses

@@ -1,0 +1,118 @@
+"""vel_opt: nonlinear least-squares (omega, v) on the collinearity of every event at its own time.
+
+Residual of event ``e`` at time ``tau``: its distance to the line's image at ``tau``,
+``r_e = h . l / |l_xy|`` with ``l = Q m_c0 + tau v x (Q a0)``, ``Q = exp([omega]x tau)``,
+``a0 = R0 d``, ``m_c0 = R0 m + [t0]x R0 d`` (exact constant-velocity model, no linearisation).
+Minimised with :func:`scipy.optimize.least_squares` (Levenberg-Marquardt) and the analytic
+Jacobian ``dl/domega = -([Q m_c0]x + tau [v]x [Q a0]x) J_l(omega tau) tau``,
+``dl/dv = -tau [Q a0]x``; initialised from :func:`~eventgeom.solvers.vel_lin`.
+
+Minimal data
+------------
+Six unknowns; each line and window at ``tau != 0`` gives two independent rows, so three lines
+in one window besides ``t0`` suffice for the optimisation itself (6 rows); the default start
+from ``vel_lin`` needs its own minimum (3 lines in 2 windows) — the same. With ``init`` given,
+the same minimum holds (it is checked from the data, not the start).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..errors import DegenerateError
+from ..geometry import Pose, Velocity, cross3, so3_left_jacobian_T_apply, so3_rotate
+from ..lines import Lines3D
+from ..observations import Observations
+from ._common import SolveInfo
+from .vel_lin import check_velocity_problem, vel_lin
+
+__all__ = ["vel_opt"]
+
+
+def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None = None,
+            return_info: bool = False, max_nfev: int = 100) -> Any:
+    """Refine (omega, v) on every event's point-to-line distance at its own timestamp.
+
+    Parameters
+    ----------
+    lines : Lines3D
+    obs : Observations
+        All windows; ``event_time`` is used per event.
+    pose : Pose
+        World-to-camera pose at ``t0``.
+    init : Velocity, optional
+        Start; default :func:`vel_lin`.
+    return_info : bool
+        Also return a :class:`~eventgeom.solvers.SolveInfo` (condition of the final Jacobian).
+
+    Returns
+    -------
+    list of Velocity
+        The refined velocity (never worse than the start by the residual).
+
+    Raises
+    ------
+    DegenerateError
+        Below the minimal data (module docstring).
+    """
+    check_velocity_problem(lines, obs, pose, "vel_opt")
+    if init is None:
+        init = vel_lin(lines, obs, pose)[0]
+    elif not isinstance(init, Velocity):
+        raise TypeError(f"vel_opt: init must be a Velocity or None, found {type(init).__name__}")
+    d = lines.d[obs.slice_line]
+    m = lines.m[obs.slice_line]
+    a0 = d @ pose.R.T
+    m0 = m @ pose.R.T + np.cross(pose.t, a0)
+    es, h, tau = obs.event_slice, obs.event_bearing, obs.event_time
+    a0e, m0e = a0[es], m0[es]
+    E = es.shape[0]
+
+    cache: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+    def lines_at(x: np.ndarray) -> tuple[np.ndarray, ...]:
+        key = x.tobytes()
+        if key not in cache:  # fun and jac are evaluated at the same x: compute once
+            cache.clear()
+            phi = x[:3][None, :] * tau[:, None]
+            Qa, Qm = so3_rotate(phi, a0e), so3_rotate(phi, m0e)
+            l = Qm + tau[:, None] * cross3(x[3:][None, :], Qa)
+            s2 = l[:, 0] ** 2 + l[:, 1] ** 2
+            s = np.sqrt(s2)
+            hl = np.einsum("ei,ei->e", h, l)
+            cache[key] = (l, Qa, Qm, phi, s2, s, hl)
+        return cache[key]
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        _, _, _, _, _, s, hl = lines_at(x)
+        return hl / s
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        l, Qa, Qm, phi, s2, s, hl = lines_at(x)
+        g = h / s[:, None]
+        g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
+        # g' dl/domega = -g' ([Qm]x + tau [v]x [Qa]x) Jl tau
+        #   g' [Qm]x u = (g x Qm) . u ;  g' [v]x [Qa]x u = ((g x v) x Qa) . u
+        row = cross3(g, Qm) + tau[:, None] * cross3(cross3(g, x[3:][None, :]), Qa)
+        J = np.empty((E, 6))
+        J[:, :3] = -tau[:, None] * so3_left_jacobian_T_apply(phi, row)
+        J[:, 3:] = -tau[:, None] * cross3(g, Qa)
+        return J
+
+    x0 = np.concatenate([init.omega, init.v])
+    r0 = fun(x0)
+    sol = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev,
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    x = sol.x if np.all(np.isfinite(sol.x)) and 2 * sol.cost <= r0 @ r0 else x0
+    out = [Velocity(x[:3], x[3:])]
+    if return_info:
+        sv = np.linalg.svd(sol.jac, compute_uv=False)
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+        if not np.isfinite(cond):
+            raise DegenerateError("vel_opt: singular Jacobian")
+        return out, SolveInfo(np.array([2 * sol.cost]), cond, 1, {"nfev": sol.nfev, "status": sol.status})
+    return out
+
