@@ -69,7 +69,30 @@ def fit_normals_svd(bearings: Any, event_slice: Any, n_slices: int) -> Array:
     M = np.zeros((n_slices, 9))
     np.add.at(M, es, (hn[:, :, None] * hn[:, None, :]).reshape(-1, 9))
     _, V = np.linalg.eigh(M.reshape(n_slices, 3, 3))
-    return V[:, :, 0]
+    n, u, w = V[:, :, 0], V[:, :, 1], V[:, :, 2]
+    # Forming sum h h' squares the conditioning (two events close together lose ~8 digits).
+    # Polish: minimise |H (n + a u + b w)|^2 over (a, b), with the residuals H n, H u, H w formed
+    # directly from the bearings (accurate), twice: the SVD's accuracy at the eigh's cost.
+    for _ in range(2):
+        rn = np.einsum("ei,ei->e", hn, n[es])
+        ru = np.einsum("ei,ei->e", hn, u[es])
+        rw = np.einsum("ei,ei->e", hn, w[es])
+
+        def acc(x: Array) -> Array:
+            return np.bincount(es, weights=x, minlength=n_slices)
+
+        guu, guw, gww, gu, gw = acc(ru * ru), acc(ru * rw), acc(rw * rw), acc(rn * ru), acc(rn * rw)
+        det = guu * gww - guw * guw
+        ok = det > 0
+        det = np.where(ok, det, 1.0)
+        a = np.where(ok, -(gww * gu - guw * gw) / det, 0.0)
+        b = np.where(ok, -(guu * gw - guw * gu) / det, 0.0)
+        n = n + a[:, None] * u + b[:, None] * w
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        u = u - np.einsum("si,si->s", u, n)[:, None] * n
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        w = np.cross(n, u)
+    return n
 
 
 def fit_normals_reference(bearings: Any, event_slice: Any, n_slices: int) -> Array:
@@ -81,17 +104,24 @@ def fit_normals_reference(bearings: Any, event_slice: Any, n_slices: int) -> Arr
     def s(w: Array) -> Array:
         return np.bincount(es, weights=w, minlength=n_slices)
 
-    mx, my = s(x) / cnt, s(y) / cnt
-    dx, dy = x - mx[es], y - my[es]
-    sxx, sxy = s(dx * dx), s(dx * dy)
+    # centre on each slice's first event: exact zeros for exactly horizontal / vertical lines
+    first = np.full(n_slices, h.shape[0], dtype=np.int64)
+    np.minimum.at(first, es, np.arange(h.shape[0]))
+    x0, y0 = x[first], y[first]
+    dx, dy = x - x0[es], y - y0[es]
+    sdx, sdy = s(dx), s(dy)
+    sxx = s(dx * dx) - sdx * sdx / cnt
+    sxy = s(dx * dy) - sdx * sdy / cnt
+    mx, my = x0 + sdx / cnt, y0 + sdy / cnt
+    horizontal = s(np.abs(dy)) == 0
     xscale = np.maximum(np.abs(mx), 1.0)
-    vertical = sxx <= (1e-12 * xscale) ** 2 * cnt
+    vertical = s(np.abs(dx)) <= 1e-12 * xscale * cnt
     with np.errstate(divide="ignore", invalid="ignore"):
         a = sxy / sxx
         b = my - a * mx
         n = np.stack([a, -np.ones(n_slices), b], axis=1)
         n /= np.linalg.norm(n, axis=1, keepdims=True)
-    n[a == 0.0] = np.nan  # reference: x = (y - b) / a is 0/0 for a horizontal fitted line
+    n[horizontal] = np.nan  # reference: x = (y - b) / a is 0/0 for a horizontal fitted line
     v = np.flatnonzero(vertical)
     n[v] = np.stack([np.ones(v.size), np.zeros(v.size), -mx[v]], axis=1)
     n[v] /= np.linalg.norm(n[v], axis=1, keepdims=True)

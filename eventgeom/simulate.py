@@ -22,17 +22,19 @@ are statistically, not bitwise, identical to the reference's.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._checks import as_array
 from .camera import PinholeCamera
 from .eventplanes import fit_normals
 from .geometry import Pose, Velocity, rot_zyx, so3_exp
 from .lines import Lines3D
 from .observations import Observations
 
-__all__ = ["Scene", "reference_camera", "reference_scene", "async_scene"]
+__all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene"]
 
 Array = NDArray[np.float64]
 
@@ -142,7 +144,36 @@ def reference_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int =
     cam = reference_camera()
     pose, vel, seg = _random_state(rng, cam, n_lines)
     times = np.concatenate([[0.0], np.sort(rng.uniform(0.0, max_time, n_samples - 1))])
-    R_k, t_k = pose.at_times(times, vel)  # (W, 3, 3), (W, 3)
+    return scene_from_segments(rng, seg, pose, vel, times, n_events=n_events, pixel_noise=pixel_noise,
+                               time_noise=time_noise, normal_fit=normal_fit, camera=cam)
+
+
+def scene_from_segments(rng: np.random.Generator, segments: Any, pose: Pose, velocity: Velocity, times: Any,
+                        n_events: int = 2, pixel_noise: float = 0.0, time_noise: float = 0.0,
+                        normal_fit: str = "svd", camera: PinholeCamera | None = None) -> Scene:
+    """Observe given world segments with the reference protocol's event model.
+
+    Parameters
+    ----------
+    segments : array-like, shape (L, 2, 3)
+        World endpoints.
+    pose, velocity : Pose, Velocity
+        Ground truth at ``t0 = 0`` and the constant velocity.
+    times : array-like, shape (W,)
+        True window times (seconds from ``t0``).
+    n_events, pixel_noise, time_noise, normal_fit, camera
+        As in :func:`reference_scene` (default camera: :func:`reference_camera`).
+
+    Returns
+    -------
+    Scene
+    """
+    cam = reference_camera() if camera is None else camera
+    seg = as_array(segments, "segments", (None, 2, 3))
+    times = as_array(times, "times", (None,))
+    n_lines, n_samples = seg.shape[0], times.shape[0]
+    lines = Lines3D.from_endpoints(seg[:, 0], seg[:, 1])
+    R_k, t_k = pose.at_times(times, velocity)  # (W, 3, 3), (W, 3)
     P, Q = seg[:, 0], seg[:, 1]
     u = rng.uniform(0.0, 1.0, (n_samples, n_lines, n_events))
     X_w = P[None, :, None, :] + u[..., None] * (Q - P)[None, :, None, :]  # (W, L, n, 3)
@@ -156,8 +187,7 @@ def reference_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int =
     normals = fit_normals(h, event_slice, S, method=normal_fit)
     obs = Observations(slice_line, stored[slice_window], normals, slice_window, event_slice, h,
                        stored[slice_window][event_slice])
-    lines = Lines3D.from_endpoints(P, Q)
-    return Scene(cam, lines, seg, obs, pose, vel, times)
+    return Scene(cam, lines, seg, obs, pose, velocity, times)
 
 
 def async_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int = 10, n_events: int = 10,
