@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .geometry import Pose, cross3, so3_rotate
+from .geometry import Pose, cross3, so3_coeffs, so3_rotate
 from .lines import Lines3D
 from .observations import Observations
 
@@ -75,7 +75,8 @@ def event_image_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any,
     tau = obs.event_time
     phi = np.asarray(omega, float)[None, :] * tau[:, None]
     es = obs.event_slice
-    Qa, Qm = so3_rotate(phi, a0[es]), so3_rotate(phi, m0[es])
+    c = so3_coeffs(phi)
+    Qa, Qm = so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
     return Qm + tau[:, None] * cross3(np.asarray(v, float)[None, :], Qa)
 
 
@@ -121,5 +122,6 @@ def v_rows(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) -> tuple[A
     phi = np.asarray(omega, float)[None, :] * tau[:, None]
     es = obs.event_slice
     h = obs.event_bearing
-    Qa, Qm = so3_rotate(phi, a0[es]), so3_rotate(phi, m0[es])
+    c = so3_coeffs(phi)
+    Qa, Qm = so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
     return tau[:, None] * cross3(Qa, h), -np.einsum("ei,ei->e", h, Qm)

@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 from ._checks import as_array
 
 __all__ = [
-    "skew", "unskew", "cross3", "so3_exp", "so3_rotate", "so3_left_jacobian_T_apply", "so3_log",
+    "skew", "unskew", "cross3", "so3_exp", "so3_coeffs", "so3_rotate", "so3_left_jacobian_T_apply", "so3_log",
     "so3_left_jacobian", "cayley_to_R",
     "cayley_unnormalised", "R_to_cayley", "rot_zyx", "project_to_SO3", "Pose", "Velocity",
 ]
@@ -90,39 +90,46 @@ def cross3(a: Array, b: Array) -> Array:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _coeffs(phi: Array) -> tuple[Array, Array, Array]:
-    """sin(th)/th, (1-cos th)/th^2, (th - sin th)/th^3 for rotation vectors (...,3), series near 0."""
-    th2 = np.einsum("...i,...i->...", phi, phi)
-    small = th2 < 1e-6
-    if not np.any(small):
-        th = np.sqrt(th2)
-        s = np.sin(th)
-        return s / th, (1.0 - np.cos(th)) / th2, (th - s) / (th2 * th)
-    th2s = np.where(small, 1.0, th2)
-    ths = np.sqrt(th2s)
-    s, c = np.sin(ths), np.cos(ths)
-    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, s / ths)
-    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - c) / th2s)
-    g = np.where(small, 1.0 / 6.0 - th2 / 120.0 + th2 * th2 / 5040.0, (ths - s) / (th2s * ths))
-    return a, b, g
+def so3_coeffs(phi: Array) -> tuple[Array, Array, Array]:
+    """``sin(th)/th, (1 - cos th)/th^2, (th - sin th)/th^3`` of rotation vectors (..., 3) -> 3 x (...).
+
+    Taylor series (to th^8, error < 1e-17) below ``th^2 = 1e-2``, closed forms above: exact and
+    vectorised without branches per element.
+    """
+    shape = phi.shape[:-1]
+    th2 = np.einsum("...i,...i->...", phi, phi).reshape(-1)
+    x = th2
+    a = 1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0)))
+    b = 0.5 * (1.0 - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0))))
+    g = (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0 * (1.0 - x / 110.0)))) / 6.0
+    big = th2 >= 1e-2
+    if np.any(big):
+        tb2 = th2[big]
+        tb = np.sqrt(tb2)
+        sb = np.sin(tb)
+        a[big] = sb / tb
+        b[big] = (1.0 - np.cos(tb)) / tb2
+        g[big] = (tb - sb) / (tb2 * tb)
+    return a.reshape(shape), b.reshape(shape), g.reshape(shape)
 
 
-def so3_rotate(phi: Array, x: Array) -> Array:
+def so3_rotate(phi: Array, x: Array, coeffs: tuple[Array, Array, Array] | None = None) -> Array:
     """``exp([phi]x) x`` without forming matrices (vector Rodrigues), shapes (..., 3) broadcast.
 
-    Unchecked fast path for inner loops: pass float arrays of matching trailing shape.
+    Unchecked fast path for inner loops: pass float arrays of matching trailing shape; pass
+    ``coeffs = so3_coeffs(phi)`` to reuse them across several vectors.
     """
-    a, b, _ = _coeffs(phi)
+    a, b, _ = so3_coeffs(phi) if coeffs is None else coeffs
     px = cross3(phi, x)
     return x + a[..., None] * px + b[..., None] * cross3(phi, px)
 
 
-def so3_left_jacobian_T_apply(phi: Array, u: Array) -> Array:
+def so3_left_jacobian_T_apply(phi: Array, u: Array, coeffs: tuple[Array, Array, Array] | None = None) -> Array:
     """``J_l(phi)' u`` without forming matrices, shapes (..., 3) broadcast (unchecked fast path).
 
     ``J_l = I + b [phi]x + g [phi]x^2`` so ``J_l' u = u - b phi x u + g phi x (phi x u)``.
     """
-    _, b, g = _coeffs(phi)
+    _, b, g = so3_coeffs(phi) if coeffs is None else coeffs
     pu = cross3(phi, u)
     return u - b[..., None] * pu + g[..., None] * cross3(phi, pu)
 

@@ -129,3 +129,17 @@ def test_pose_validation():
         Pose(np.eye(3), [0, np.nan, 0])
     with pytest.raises(ValueError, match=r"omega must have shape \(3,\)"):
         Velocity(np.zeros(2), np.zeros(3))
+
+
+def test_rodrigues_coefficients_across_the_series_switch():
+    mpmath = pytest.importorskip("mpmath")
+    from eventgeom.geometry import so3_coeffs
+
+    th = np.array([1e-9, 1e-4, 0.0999999, 0.1, 0.1000001, 0.3, 2.0])
+    a, b, g = so3_coeffs(np.c_[th, np.zeros((th.size, 2))])
+    mpmath.mp.dps = 40
+    for k, t in enumerate(th):
+        T = mpmath.mpf(float(t))
+        assert a[k] == pytest.approx(float(mpmath.sin(T) / T), rel=2e-16)
+        assert b[k] == pytest.approx(float((1 - mpmath.cos(T)) / T**2), rel=2e-16)
+        assert g[k] == pytest.approx(float((T - mpmath.sin(T)) / T**3), rel=1e-15)

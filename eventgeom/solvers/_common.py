@@ -24,8 +24,8 @@ from ..geometry import Pose, cross3, skew, so3_exp, so3_left_jacobian
 from ..lines import Lines3D
 from ..observations import Observations
 
-__all__ = ["SolveInfo", "check_problem", "translation_lsq", "pose_cost", "pose_residuals",
-           "refine_pose", "rank_poses", "ORTH_WEIGHT"]
+__all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", "pose_cost", "pose_costs",
+           "pose_residuals", "refine_pose", "rank_poses", "ORTH_WEIGHT"]
 
 Array = NDArray[np.float64]
 
@@ -124,6 +124,43 @@ def translation_lsq(lines: Lines3D, obs: Observations, R: Any) -> tuple[Array, f
     t = np.linalg.solve(Rf, Qf.T @ y)
     r = A @ t - y
     return t, float(r @ r)
+
+
+def translations_lsq(lines: Lines3D, obs: Observations, Rs: Any) -> Array:
+    """Batched :func:`translation_lsq` for candidate rotations ``Rs`` (K, 3, 3) -> ``t`` (K, 3).
+
+    Normal equations plus one step of iterative refinement (as accurate as a QR solve here).
+    Candidates whose rows do not determine ``t`` get NaN translations.
+    """
+    Rs = np.asarray(Rs, float)
+    es, h = obs.event_slice, obs.event_bearing
+    sl = obs.slice_line[es]
+    a = np.einsum("kij,ej->kei", Rs, lines.d[sl])
+    b = np.einsum("kij,ej->kei", Rs, lines.m[sl])
+    A = cross3(a, h[None])
+    y = -np.einsum("ei,kei->ke", h, b)
+    G = np.einsum("kei,kej->kij", A, A)
+    ev = np.linalg.eigvalsh(G)
+    ok = ev[:, 0] > 1e-20 * np.maximum(ev[:, 2], 1e-300)
+    G[~ok] = np.eye(3)
+    t = np.linalg.solve(G, np.einsum("kei,ke->ki", A, y)[..., None])[..., 0]
+    r = y - np.einsum("kei,ki->ke", A, t)
+    t = t + np.linalg.solve(G, np.einsum("kei,ke->ki", A, r)[..., None])[..., 0]
+    t[~ok] = np.nan
+    return t
+
+
+def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight: float = ORTH_WEIGHT) -> Array:
+    """Batched pose cost of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) -> (K,) (NaN -> inf)."""
+    Rs, ts = np.asarray(Rs, float), np.asarray(ts, float)
+    d = lines.d[obs.slice_line]
+    a = np.einsum("kij,sj->ksi", Rs, d)
+    l = np.einsum("kij,sj->ksi", Rs, lines.m[obs.slice_line]) + cross3(ts[:, None, :], a)
+    le = l[:, obs.event_slice]
+    dist = np.einsum("ei,kei->ke", obs.event_bearing, le) / np.hypot(le[..., 0], le[..., 1])
+    orth = np.einsum("si,ksi->ks", obs.slice_normal, a)
+    c = np.einsum("ke,ke->k", dist, dist) + orth_weight**2 * np.einsum("ks,ks->k", orth, orth)
+    return np.where(np.isfinite(c), c, np.inf)
 
 
 def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,

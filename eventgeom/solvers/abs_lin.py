@@ -37,7 +37,7 @@ from ..errors import DegenerateError
 from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import ORTH_WEIGHT, SolveInfo, check_problem, rank_poses, refine_pose, translation_lsq
+from ._common import ORTH_WEIGHT, SolveInfo, check_problem, pose_costs, refine_pose, translations_lsq
 
 __all__ = ["abs_lin", "MIN_LINES"]
 
@@ -45,15 +45,11 @@ MIN_LINES = 6
 _W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _rotations_from_E(E: np.ndarray) -> list[np.ndarray]:
+def _rotations_from_E(E: np.ndarray) -> np.ndarray:
+    """The twisted pair ``U W V'``, ``U W' V'`` (det +1), shape (2, 3, 3)."""
     U, _, Vt = np.linalg.svd(E)
-    out = []
-    for W in (_W, _W.T):
-        R = U @ W @ Vt
-        if np.linalg.det(R) < 0:
-            R = -R
-        out.append(R)
-    return out
+    Rs = U @ np.stack([_W, _W.T]) @ Vt
+    return Rs * np.sign(np.linalg.det(Rs))[:, None, None]
 
 
 def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info: bool = False,
@@ -92,21 +88,28 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
     M[: A_o.shape[0], :9] = A_o
     M[A_o.shape[0]:] = A_c
     # QR compresses the rows (same right singular vectors), then the SVD of the 18 x 18 factor.
-    T = np.linalg.qr(M, mode="r")
-    _, sv, Vt = np.linalg.svd(T)
+    _, sv, Vt = np.linalg.svd(np.linalg.qr(M, mode="r") if M.shape[0] > 36 else M)
+    sv = np.concatenate([sv, np.zeros(18 - sv.size)])
     cond = float(sv[0] / sv[-2]) if sv[-2] > 0 else float("inf")
     if not np.isfinite(cond) or cond > 1e12:
         raise DegenerateError("abs_lin: the linear system is rank deficient (null space of "
                               "dimension > 1): lines parallel, concurrent or too few")
     E = Vt[-1, 9:].reshape(3, 3, order="F")
-    poses = []
-    for R in _rotations_from_E(E):
-        t, _ = translation_lsq(lines, obs, R)
-        poses.append(Pose(R, t))
-    poses, costs = rank_poses(lines, obs, poses, orth_weight)
+    Rs = _rotations_from_E(E)
+    ts = translations_lsq(lines, obs, Rs)
+    costs = pose_costs(lines, obs, Rs, ts, orth_weight)
+    if not np.any(np.isfinite(costs)):
+        raise DegenerateError("abs_lin: the collinearity rows do not determine the translation "
+                              "(lines concurrent with the camera centre?)")
+    order = np.argsort(costs, kind="stable")
+    poses = [Pose(Rs[k], ts[k]) for k in order if np.isfinite(costs[k])]
+    costs = costs[order][np.isfinite(costs[order])]
     if refine:
-        poses[0] = refine_pose(lines, obs, poses[0], orth_weight)
-        poses, costs = rank_poses(lines, obs, poses, orth_weight)
+        best = refine_pose(lines, obs, poses[0], orth_weight)
+        poses[0] = best
+        costs[0] = pose_costs(lines, obs, best.R[None], best.t[None], orth_weight)[0]
+        order = np.argsort(costs, kind="stable")
+        poses, costs = [poses[k] for k in order], costs[order]
     if return_info:
         return poses, SolveInfo(costs, cond, 2, {"singular_values": sv})
     return poses

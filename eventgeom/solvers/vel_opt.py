@@ -23,7 +23,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import DegenerateError
-from ..geometry import Pose, Velocity, cross3, so3_left_jacobian_T_apply, so3_rotate
+from ..geometry import Pose, Velocity, cross3, so3_coeffs, so3_left_jacobian_T_apply, so3_rotate
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import SolveInfo
@@ -78,27 +78,28 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
         if key not in cache:  # fun and jac are evaluated at the same x: compute once
             cache.clear()
             phi = x[:3][None, :] * tau[:, None]
-            Qa, Qm = so3_rotate(phi, a0e), so3_rotate(phi, m0e)
+            c = so3_coeffs(phi)
+            Qa, Qm = so3_rotate(phi, a0e, c), so3_rotate(phi, m0e, c)
             l = Qm + tau[:, None] * cross3(x[3:][None, :], Qa)
             s2 = l[:, 0] ** 2 + l[:, 1] ** 2
             s = np.sqrt(s2)
             hl = np.einsum("ei,ei->e", h, l)
-            cache[key] = (l, Qa, Qm, phi, s2, s, hl)
+            cache[key] = (l, Qa, Qm, phi, s2, s, hl, c)
         return cache[key]
 
     def fun(x: np.ndarray) -> np.ndarray:
-        _, _, _, _, _, s, hl = lines_at(x)
+        _, _, _, _, _, s, hl, _ = lines_at(x)
         return hl / s
 
     def jac(x: np.ndarray) -> np.ndarray:
-        l, Qa, Qm, phi, s2, s, hl = lines_at(x)
+        l, Qa, Qm, phi, s2, s, hl, c = lines_at(x)
         g = h / s[:, None]
         g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
         # g' dl/domega = -g' ([Qm]x + tau [v]x [Qa]x) Jl tau
         #   g' [Qm]x u = (g x Qm) . u ;  g' [v]x [Qa]x u = ((g x v) x Qa) . u
         row = cross3(g, Qm) + tau[:, None] * cross3(cross3(g, x[3:][None, :]), Qa)
         J = np.empty((E, 6))
-        J[:, :3] = -tau[:, None] * so3_left_jacobian_T_apply(phi, row)
+        J[:, :3] = -tau[:, None] * so3_left_jacobian_T_apply(phi, row, c)
         J[:, 3:] = -tau[:, None] * cross3(g, Qa)
         return J
 
