@@ -69,15 +69,19 @@ def point_line_distance(lines: Lines3D, obs: Observations, R: Any, t: Any) -> Ar
 
 def event_image_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any, v: Any) -> Array:
     """Image line of every event's line at the event's own time (constant-velocity model), (E, 3)."""
+    Qa, Qm = _rotated_lines(lines, obs, pose, omega)
+    return Qm + obs.event_time[:, None] * cross3(np.asarray(v, float)[None, :], Qa)
+
+
+def _rotated_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) -> tuple[Array, Array]:
+    """Per event: ``Q R0 d`` and ``Q m_c0`` with ``Q = exp([omega]x tau_e)``, shapes (E, 3)."""
     d, m = _line_of_slice(lines, obs)
     a0 = d @ pose.R.T
-    m0 = m @ pose.R.T + np.cross(pose.t, a0)
-    tau = obs.event_time
-    phi = np.asarray(omega, float)[None, :] * tau[:, None]
+    m0 = m @ pose.R.T + cross3(pose.t[None, :], a0)
+    phi = np.asarray(omega, float)[None, :] * obs.event_time[:, None]
     es = obs.event_slice
     c = so3_coeffs(phi)
-    Qa, Qm = so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
-    return Qm + tau[:, None] * cross3(np.asarray(v, float)[None, :], Qa)
+    return so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
 
 
 def orthogonality_rows(lines: Lines3D, obs: Observations) -> Array:
@@ -115,13 +119,6 @@ def v_rows(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) -> tuple[A
     ``A_e = tau_e (Q R0 d) x h_e`` and ``b_e = -h_e . Q m_c0``, ``Q = exp([omega]x tau_e)``,
     ``tau_e = event_time``.
     """
-    d, m = _line_of_slice(lines, obs)
-    a0 = d @ pose.R.T
-    m0 = m @ pose.R.T + np.cross(pose.t, a0)
-    tau = obs.event_time
-    phi = np.asarray(omega, float)[None, :] * tau[:, None]
-    es = obs.event_slice
-    h = obs.event_bearing
-    c = so3_coeffs(phi)
-    Qa, Qm = so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
+    Qa, Qm = _rotated_lines(lines, obs, pose, omega)
+    tau, h = obs.event_time, obs.event_bearing
     return tau[:, None] * cross3(Qa, h), -np.einsum("ei,ei->e", h, Qm)
