@@ -1,0 +1,34 @@
+"""Readers and writers of dataset files, and continuous-time ground truth.
+
+* :mod:`eventgeom.io.ecd` — Event-Camera Dataset text formats: :func:`read_events` /
+  :func:`write_events` (``t x y p``), :func:`read_calib`, :func:`read_image_index`,
+  :func:`read_frame`, and :func:`load_ecd` for a whole sequence folder.
+* :mod:`eventgeom.io.tum` — TUM trajectories (camera-to-world, ``t tx ty tz qx qy qz qw``):
+  :func:`read_tum`, :func:`write_tum`, :func:`write_tum_poses` (from this package's
+  world-to-camera :class:`~eventgeom.Pose`).
+* :mod:`eventgeom.io.trajectory` — :class:`Trajectory`: SLERP / linear interpolation of the
+  ground truth to world-to-camera poses at any time, and smoothed velocities in this package's
+  constant-velocity convention.
+
+Every malformed file raises :class:`FormatError` (a :class:`ValueError`) naming the file and the
+1-based line. Only numpy and scipy are imported with this package; pyarrow (events) and OpenCV
+(frames) are imported inside the functions that need them.
+"""
+
+from .ecd import (
+    EcdRecording,
+    EventArray,
+    FormatError,
+    load_ecd,
+    read_calib,
+    read_events,
+    read_frame,
+    read_image_index,
+    write_events,
+)
+from .trajectory import DEFAULT_SMOOTHING, Trajectory
+from .tum import poses_to_tum, read_tum, write_tum, write_tum_poses
+
+__all__ = ["FormatError", "EventArray", "read_events", "write_events", "read_calib",
+           "read_image_index", "read_frame", "EcdRecording", "load_ecd", "read_tum", "write_tum",
+           "write_tum_poses", "poses_to_tum", "Trajectory", "DEFAULT_SMOOTHING"]
