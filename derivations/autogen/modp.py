@@ -1,0 +1,69 @@
+"""Exact linear algebra over ``Z_p`` with NumPy ``int64`` (``p < 2**31`` so products fit)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["rank", "rref", "inv_mod"]
+
+
+def inv_mod(a: int, p: int) -> int:
+    """Multiplicative inverse of ``a`` modulo the prime ``p``."""
+    return pow(int(a) % p, p - 2, p)
+
+
+def rref(M: np.ndarray, p: int, ncols: int | None = None) -> tuple[np.ndarray, list[int]]:
+    """Reduced row echelon form of ``M mod p``, pivoting only in the first ``ncols`` columns.
+
+    Returns
+    -------
+    R : ndarray of int64, shape of ``M``
+    pivots : list of int
+        Pivot column of each of the first ``len(pivots)`` rows of ``R``.
+    """
+    R = np.mod(np.array(M, dtype=np.int64), p)
+    m, n = R.shape
+    ncols = n if ncols is None else ncols
+    pivots: list[int] = []
+    r = 0
+    for c in range(ncols):
+        if r == m:
+            break
+        nz = np.nonzero(R[r:, c])[0]
+        if nz.size == 0:
+            continue
+        k = r + int(nz[0])
+        if k != r:
+            R[[r, k]] = R[[k, r]]
+        R[r] = (R[r] * inv_mod(R[r, c], p)) % p
+        col = R[:, c].copy()
+        col[r] = 0
+        rows = np.nonzero(col)[0]
+        if rows.size:
+            R[rows] = (R[rows] - col[rows, None] * R[r]) % p
+        pivots.append(c)
+        r += 1
+    return R, pivots
+
+
+def rank(M: np.ndarray, p: int) -> int:
+    """Rank of ``M mod p`` (forward elimination only)."""
+    R = np.mod(np.array(M, dtype=np.int64), p)
+    m, n = R.shape
+    r = 0
+    for c in range(n):
+        if r == m:
+            break
+        nz = np.nonzero(R[r:, c])[0]
+        if nz.size == 0:
+            continue
+        k = r + int(nz[0])
+        if k != r:
+            R[[r, k]] = R[[k, r]]
+        inv = inv_mod(R[r, c], p)
+        below = R[r + 1:, c]
+        rows = np.nonzero(below)[0] + r + 1
+        if rows.size:
+            R[rows] = (R[rows] - ((R[rows, c] * inv) % p)[:, None] * R[r]) % p
+        r += 1
+    return r

@@ -1,0 +1,211 @@
+"""``abs_pol``: rotation from event-plane normals by the stationary points of a quartic cost.
+
+Each slice ``i`` (one 3D line of direction ``d_i`` in the world, seen by an event plane of unit
+normal ``n_i`` in the camera) gives the orthogonality constraint ``n_i' R d_i = 0``. With the
+*unnormalised* Cayley rotation (``R = R~(s) / (1 + s's)``)::
+
+    R~(s) = (1 - s's) I + 2 [s]x + 2 s s',        s = (s1, s2, s3),
+
+the constraint is a quadric in ``s``: ``n_i' R~(s) d_i = a(n_i, d_i)' v(s)`` where
+
+    v(s) = (s1^2, s1 s2, s1 s3, s2^2, s2 s3, s3^2, s1, s2, s3, 1)       (:data:`MONOMIALS`)
+
+(degree-2 monomials first, each degree in grevlex order) and ``a(n, d) = K kron(n, d)`` is linear
+in the nine products ``n_j d_k`` (``kron(n, d)[3 j + k] = n_j d_k``; :data:`K` is ``(10, 9)``).
+The cost ``sum_i (a_i' v(s))^2 = v(s)' A v(s)`` with ``A = sum_i a_i a_i'`` (symmetric 10 x 10)
+costs the same for any number of slices ``S >= 3``. Its three partial derivatives
+``(1/2) d/ds_k v' A v`` are cubics with up to 27 (complex) common roots.
+
+Data layout: the 55 entries of the upper triangle of ``A`` in row-major order
+(``A[0,0], A[0,1], ..., A[0,9], A[1,1], ..., A[9,9]``), i.e. ``A[np.triu_indices(10)]``.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import sympy as sp
+
+from . import Problem
+
+__all__ = ["S", "MONOMIALS", "K", "skew", "cayley_unnormalised", "a_vector", "data_symbols",
+           "A_matrix", "cost", "equations", "problem", "pack", "random_slices", "K_numeric"]
+
+S = sp.symbols("s1 s2 s3")
+s1, s2, s3 = S
+MONOMIALS: tuple[sp.Expr, ...] = (s1**2, s1 * s2, s1 * s3, s2**2, s2 * s3, s3**2, s1, s2, s3,
+                                  sp.Integer(1))
+
+
+def skew(w) -> sp.Matrix:
+    """Cross-product matrix ``[w]x``."""
+    return sp.Matrix([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+def cayley_unnormalised(s=S) -> sp.Matrix:
+    """``R~(s) = (1 - s's) I + 2 [s]x + 2 s s'`` (3 x 3)."""
+    sv = sp.Matrix(s)
+    return (1 - (sv.T * sv)[0]) * sp.eye(3) + 2 * skew(sv) + 2 * sv * sv.T
+
+
+def a_vector(n, d) -> sp.Matrix:
+    """Coefficients ``a`` (10 x 1) with ``n' R~(s) d = a' v(s)`` (``v`` = :data:`MONOMIALS`)."""
+    expr = sp.expand((sp.Matrix(n).T * cayley_unnormalised() * sp.Matrix(d))[0])
+    poly = sp.Poly(expr, *S)
+    return sp.Matrix([poly.coeff_monomial(m) for m in MONOMIALS])
+
+
+@cache
+def _K() -> sp.Matrix:
+    n = sp.symbols("n1:4")
+    d = sp.symbols("d1:4")
+    a = a_vector(n, d)
+    polys = [sp.Poly(a[r], *n, *d) for r in range(10)]
+    return sp.Matrix(10, 9, lambda r, c: polys[r].coeff_monomial(n[c // 3] * d[c % 3]))
+
+
+K: sp.Matrix = _K()
+"""``(10, 9)`` integer matrix with ``a(n, d) = K kron(n, d)``."""
+
+K_numeric: np.ndarray = np.array(K.tolist(), dtype=float)
+_IU = np.triu_indices(10)
+
+
+def data_symbols() -> tuple[sp.Symbol, ...]:
+    """The 55 data symbols ``A_j_k`` (``j <= k``), upper triangle row-major."""
+    return tuple(sp.Symbol(f"A{j}_{k}") for j, k in zip(*_IU))
+
+
+def A_matrix() -> sp.Matrix:
+    """Symmetric 10 x 10 matrix of the data symbols."""
+    syms = iter(data_symbols())
+    A = sp.zeros(10, 10)
+    for j, k in zip(*_IU):
+        A[j, k] = A[k, j] = next(syms)
+    return A
+
+
+def cost() -> sp.Expr:
+    """``v(s)' A v(s)`` (quartic in ``s``, linear in the data)."""
+    v = sp.Matrix(MONOMIALS)
+    return sp.expand((v.T * A_matrix() * v)[0])
+
+
+def equations() -> tuple[sp.Expr, ...]:
+    """``(1/2) d cost / d s_k`` for ``k = 1, 2, 3`` (three cubics)."""
+    f = cost()
+    return tuple(sp.expand(sp.diff(f, x) / 2) for x in S)
+
+
+def pack(n: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Data of ``abs_pol``: ``A[triu]`` from normals ``n (..., S, 3)`` and directions ``d (..., S, 3)``."""
+    n = np.asarray(n, dtype=float)
+    d = np.asarray(d, dtype=float)
+    w = (n[..., :, None] * d[..., None, :]).reshape(n.shape[:-1] + (9,))
+    a = w @ K_numeric.T
+    A = np.swapaxes(a, -1, -2) @ a
+    return A[..., _IU[0], _IU[1]]
+
+
+def random_slices(rng: np.random.Generator, n_slices: int, s_true: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Noise-free slices: unit directions ``d (S, 3)`` and unit normals ``n (S, 3)`` with
+    ``n' R d = 0`` for ``R`` from ``s_true`` (uniformly random rotation when ``None``).
+
+    Returns ``(n, d, s_true)``.
+    """
+    if s_true is None:
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        s_true = q[:3] / q[3]
+    s = np.asarray(s_true, dtype=float)
+    ss = s @ s
+    Sx = np.array([[0.0, -s[2], s[1]], [s[2], 0.0, -s[0]], [-s[1], s[0], 0.0]])
+    R = ((1 - ss) * np.eye(3) + 2 * Sx + 2 * np.outer(s, s)) / (1 + ss)
+    d = rng.standard_normal((n_slices, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    n = np.cross(d @ R.T, rng.standard_normal((n_slices, 3)))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n, d, s
+
+
+def _zp_instance(rng: np.random.Generator, p: int, n_slices: int = 12) -> np.ndarray:
+    """Integer ``A[triu] mod p`` of ``n_slices`` random integer slices (generic, not noise-free)."""
+    n = rng.integers(-40, 41, size=(n_slices, 3))
+    d = rng.integers(-40, 41, size=(n_slices, 3))
+    Kint = np.array(K.tolist(), dtype=np.int64)
+    w = (n[:, :, None] * d[:, None, :]).reshape(n_slices, 9)
+    a = w @ Kint.T
+    A = a.T @ a
+    return np.mod(A[_IU], p)
+
+
+def _sample(rng: np.random.Generator, n_slices: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    n, d, s = random_slices(rng, n_slices)
+    return pack(n, d), s
+
+
+_PACK_SOURCE = '''\
+_K = np.array({K}, dtype=float)
+"""(10, 9): a(n, d) = _K @ kron(n, d), so that n' R~(s) d = a' v(s)."""
+
+_IU = np.triu_indices(10)
+
+
+def pack(n, d):
+    """Data ``A[triu]`` (..., 55) from event-plane normals and line directions.
+
+    Parameters
+    ----------
+    n : array-like, shape (..., S, 3)
+        Event-plane normals in the camera frame (any scale; unit in practice), ``S >= 3``.
+    d : array-like, shape (..., S, 3)
+        Line directions in the world frame.
+
+    Returns
+    -------
+    data : ndarray, shape (..., 55)
+        Upper triangle (row-major) of ``A = sum_i a_i a_i'`` with ``a_i = a(n_i, d_i)``.
+    """
+    n = np.asarray(n, dtype=float)
+    d = np.asarray(d, dtype=float)
+    if n.ndim < 2 or n.shape[-1] != 3 or n.shape[-2] < 3:
+        raise ValueError(f"n must have shape (..., S, 3) with S >= 3, found {{n.shape}}")
+    if d.shape != n.shape:
+        raise ValueError(f"d must have the shape of n {{n.shape}}, found {{d.shape}}")
+    w = (n[..., :, None] * d[..., None, :]).reshape(n.shape[:-1] + (9,))
+    a = w @ _K.T
+    A = np.swapaxes(a, -1, -2) @ a
+    return A[..., _IU[0], _IU[1]]
+'''
+
+
+@cache
+def problem() -> Problem:
+    """The :class:`~derivations.problems.Problem` ``abs_pol``."""
+    return Problem(
+        name="abs_pol",
+        title="Cayley rotation s from sum_i (n_i' R~(s) d_i)^2 -> stationary: grad (v(s)' A v(s)) = 0.",
+        description=(
+            "Three cubics ``(1/2) d/ds_k v(s)' A v(s) = 0`` (up to 27 complex solutions), with\n"
+            "``v(s) = (s1^2, s1 s2, s1 s3, s2^2, s2 s3, s3^2, s1, s2, s3, 1)`` and\n"
+            "``A = sum_i a_i a_i'``, ``n_i' R~(s) d_i = a_i' v(s)``,\n"
+            "``R~(s) = (1 - s's) I + 2 [s]x + 2 s s'`` (rotation ``R~(s) / (1 + s's)``).\n"
+            "Data: the 55 entries ``A[np.triu_indices(10)]`` (upper triangle, row-major);\n"
+            "``pack(n, d)`` builds them from ``S >= 3`` slices."
+        ),
+        source="derivations.problems.abs_pol",
+        unknowns=S,
+        data=data_symbols(),
+        equations=equations(),
+        zp_instance=_zp_instance,
+        sample=_sample,
+        pack_source=_PACK_SOURCE.format(K=_int_rows(K)),
+        pack=pack,
+    )
+
+
+def _int_rows(M: sp.Matrix) -> str:
+    rows = ",\n    ".join("[" + ", ".join(f"{int(x)}" for x in M.row(r)) + "]" for r in range(M.rows))
+    return "[\n    " + rows + ",\n]"
