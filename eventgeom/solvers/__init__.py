@@ -1,18 +1,26 @@
 """The solvers: ``solver(lines, obs, ...) -> list`` best first by the solver's own residual.
 
-========================  ==========================  ===========  ==================================
-solver                    unknowns                    solutions    minimal data (documented per module)
-========================  ==========================  ===========  ==================================
-``abs_lin``               R, t (one instant)          2 (ranked)   6 lines, 2 events each, 1 window
-``vel_lin``               omega, v (pose known)       1            3 lines in 2 windows, 2 events each
-``vel_opt``               omega, v (pose known)       1            as ``vel_lin``
-========================  ==========================  ===========  ==================================
+==========================  ============================  ============  ===========================================
+solver                      unknowns                      solutions     true minimal data (see each module)
+==========================  ============================  ============  ===========================================
+``abs_lin``                 R, t (one instant)            2 (ranked)    6 lines, 2 events each, one window
+``abs_pol``                 R (Cayley, global), then t    <= 27 roots   3 lines when all roots are kept (several
+                                                                        exact poses), else more; 180 deg guarded
+``abs_pol_minimal``         R, t from exactly 3 slices    <= 8 roots    exactly 3 lines (for RANSAC)
+``vel_lin``                 omega, v (pose known)         1             3 lines in 2 windows, 2 events each
+``vel_opt``                 omega, v (pose known)         1             as ``vel_lin``
+==========================  ============================  ============  ===========================================
+
+Pose solvers treat all slices of ``obs`` as one instant (pass ``obs.window(k)``); velocity solvers
+take all windows and the pose at ``t0 = 0``. Below its minimum a solver raises
+:class:`~eventgeom.DegenerateError`. ``return_info=True`` adds a :class:`SolveInfo`.
 """
 
 from ._common import SolveInfo, pose_cost, rank_poses, refine_pose, translation_lsq
 from .abs_lin import abs_lin
+from .abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch
 from .vel_lin import vel_lin
 from .vel_opt import vel_opt
 
-__all__ = ["abs_lin", "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose",
-           "translation_lsq"]
+__all__ = ["abs_lin", "abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult",
+           "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose", "translation_lsq"]

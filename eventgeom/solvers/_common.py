@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from ..errors import DegenerateError
-from ..geometry import Pose, cross3, skew, so3_exp, so3_left_jacobian
+from ..geometry import Pose, cross3, so3_exp, so3_left_jacobian_T_apply
 from ..lines import Lines3D
 from ..observations import Observations
 
@@ -188,55 +188,68 @@ def rank_poses(lines: Lines3D, obs: Observations, poses: list[Pose],
 
 
 def refine_pose(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: float = ORTH_WEIGHT,
-                max_nfev: int = 50) -> Pose:
+                max_nfev: int = 30) -> Pose:
     """Levenberg-Marquardt polish of ``pose`` on the pose cost (analytic Jacobian).
 
     Parameters ``x = (phi, t)`` with ``R = exp([phi]x) R_init``; the result is never worse than
     the start (the start is returned if the optimiser fails to decrease the cost).
+
+    Jacobian of event ``e`` (line ``l = b + t x a``, ``a = R d``, ``b = R m``, ``g = d dist / d l``):
+    ``d dist / d phi = -J_l(phi)' (g x b + (g x t) x a)`` and ``d dist / d t = -(g x a)``; of the
+    orthogonality residual ``n . a``: ``J_l(phi)' (a x n)`` and 0.
     """
     R0 = pose.R
-    d = lines.d[obs.slice_line]
-    m = lines.m[obs.slice_line]
+    sl = obs.slice_line
     es, h, n = obs.event_slice, obs.event_bearing, obs.slice_normal
+    d_s, m_s = lines.d[sl], lines.m[sl]
+    d_e, m_e = d_s[es], m_s[es]
+    E, S = es.shape[0], sl.shape[0]
     w = float(orth_weight)
+    cache: dict[bytes, tuple[Array, ...]] = {}
 
-    def unpack(x: Array) -> tuple[Array, Array]:
-        return so3_exp(x[:3]) @ R0, x[3:]
+    def state(x: Array) -> tuple[Array, ...]:
+        key = x.tobytes()
+        if key not in cache:  # fun and jac are evaluated at the same x: compute once
+            cache.clear()
+            R = so3_exp(x[:3]) @ R0
+            t = x[3:]
+            a, b = d_e @ R.T, m_e @ R.T
+            l = b + cross3(t[None, :], a)
+            s2 = l[:, 0] ** 2 + l[:, 1] ** 2
+            s = np.sqrt(s2)
+            hl = np.einsum("ei,ei->e", h, l)
+            a_s = d_s @ R.T
+            cache[key] = (R, t, a, b, l, s2, s, hl, a_s)
+        return cache[key]
 
     def fun(x: Array) -> Array:
-        R, t = unpack(x)
-        return pose_residuals(lines, obs, R, t, w)
+        _, _, _, _, _, _, s, hl, a_s = state(x)
+        out = np.empty(E + S)
+        out[:E] = hl / s
+        out[E:] = w * np.einsum("si,si->s", n, a_s)
+        return out
 
     def jac(x: Array) -> Array:
-        R, t = unpack(x)
-        Jl = so3_left_jacobian(x[:3])
-        a, b = d @ R.T, m @ R.T
-        l = b + cross3(t[None, :], a)
-        # dl/dphi = -([b]x + [t]x [a]x) Jl ; dl/dt = -[a]x   (per slice)
-        dl_dphi = -(skew(b) + skew(t)[None] @ skew(a)) @ Jl
-        dl_dt = -skew(a)
-        le = l[es]
-        s2 = le[:, 0] ** 2 + le[:, 1] ** 2
-        s = np.sqrt(s2)
-        hl = np.einsum("ei,ei->e", h, le)
+        _, t, a, b, l, s2, s, hl, a_s = state(x)
         g = h / s[:, None]
-        g[:, :2] -= (hl / (s2 * s))[:, None] * le[:, :2]  # d dist / d l
-        J = np.empty((es.shape[0] + d.shape[0], 6))
-        J[: es.shape[0], :3] = np.einsum("ei,eij->ej", g, dl_dphi[es])
-        J[: es.shape[0], 3:] = np.einsum("ei,eij->ej", g, dl_dt[es])
-        # d (n . a) / dphi = (a x n)' Jl
-        J[es.shape[0]:, :3] = w * cross3(a, n) @ Jl
-        J[es.shape[0]:, 3:] = 0.0
+        g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
+        phi = np.broadcast_to(x[:3], (E + S, 3))
+        rows = np.empty((E + S, 3))
+        rows[:E] = -(cross3(g, b) + cross3(cross3(g, t[None, :]), a))
+        rows[E:] = w * cross3(a_s, n)
+        J = np.empty((E + S, 6))
+        J[:, :3] = so3_left_jacobian_T_apply(phi, rows)
+        J[:E, 3:] = -cross3(g, a)
+        J[E:, 3:] = 0.0
         return J
 
     x0 = np.concatenate([np.zeros(3), pose.t])
     r0 = fun(x0)
     try:
-        sol = least_squares(fun, x0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-15, ftol=1e-15,
-                            gtol=1e-15)
+        sol = least_squares(fun, x0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-13, ftol=1e-13,
+                            gtol=1e-13)
     except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - defensive
         return pose
     if not np.all(np.isfinite(sol.x)) or 2 * sol.cost > r0 @ r0:
         return pose
-    R, t = unpack(sol.x)
-    return Pose(R, t)
+    return Pose(so3_exp(sol.x[:3]) @ R0, sol.x[3:])

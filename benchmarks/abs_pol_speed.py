@@ -1,0 +1,151 @@
+"""Speed of ``abs_pol`` / ``abs_pol_minimal``: single calls and batched, median microseconds.
+
+Instances follow the reference protocol (window 0 of
+``reference_scene(rng, n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
+time_noise=1e-3)``: 20 slices, 300 events); the minimal solver gets the first three slices.
+Batched: ``B`` independent instances concatenated into one ``(lines, obs)`` and solved with
+:func:`~eventgeom.solvers.abs_pol.abs_pol_batch` / ``abs_pol_minimal_batch`` (one row of slice
+indices per instance); the time reported is per instance.
+
+Targets (issue 3, this machine): ``abs_pol`` <= 600 us single, <= 300 us per instance batched;
+``abs_pol_minimal`` <= 100 us single, <= 30 us batched. The machine is shared: each entry is the
+median over ``--repeat`` timed calls (after a warm-up), and the whole table is the best of
+``--rounds`` rounds (the least disturbed one).
+
+Usage::
+
+    python benchmarks/abs_pol_speed.py [--repeat 200] [--batch 200] [--rounds 3] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import time
+from collections.abc import Callable
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; no thread contention on a shared box
+
+import numpy as np  # noqa: E402
+
+from eventgeom import Lines3D, Observations  # noqa: E402
+from eventgeom.simulate import reference_scene  # noqa: E402
+
+ap = importlib.import_module("eventgeom.solvers.abs_pol")  # the module, not the function
+
+PROTOCOL = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+
+
+def concat(problems: list[tuple[Lines3D, Observations]]) -> tuple[Lines3D, Observations, np.ndarray]:
+    """Concatenate one-instant problems (line indices offset) -> lines, obs, slices (B, S)."""
+    d, m, sl, nrm, es, h = [], [], [], [], [], []
+    L = S = 0
+    rows = []
+    for lines, obs in problems:
+        d.append(lines.d)
+        m.append(lines.m)
+        sl.append(obs.slice_line + L)
+        nrm.append(obs.slice_normal)
+        es.append(obs.event_slice + S)
+        h.append(obs.event_bearing)
+        rows.append(np.arange(S, S + obs.n_slices))
+        L += len(lines)
+        S += obs.n_slices
+    sl_a, es_a = np.concatenate(sl), np.concatenate(es)
+    obs = Observations(sl_a, np.zeros(S), np.concatenate(nrm), np.zeros(S, np.int64), es_a,
+                       np.concatenate(h), np.zeros(es_a.size))
+    return Lines3D(np.concatenate(d), np.concatenate(m)), obs, np.stack(rows)
+
+
+def median_us(f: Callable[[], object], repeat: int) -> float:
+    f()
+    ts = np.empty(repeat)
+    for i in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        ts[i] = time.perf_counter() - t0
+    return float(np.median(ts) * 1e6)
+
+
+def measure(repeat: int, batch: int, seed: int) -> dict[str, float]:
+    rng = np.random.default_rng(seed)
+    probs = []
+    for _ in range(max(batch, 8)):
+        sc = reference_scene(rng, **PROTOCOL)
+        probs.append((sc.lines, sc.obs.window(0)))
+    mins = [(lines, obs.select([0, 1, 2])) for lines, obs in probs]
+    out: dict[str, float] = {}
+    k = [0]
+
+    def cyc(fun: Callable, items: list) -> Callable[[], object]:
+        def g() -> object:
+            k[0] = (k[0] + 1) % len(items)
+            return fun(*items[k[0]])
+        return g
+
+    out["abs_pol single"] = median_us(cyc(ap.abs_pol, probs), repeat)
+    out["abs_pol single, refine=True"] = median_us(cyc(lambda a, b: ap.abs_pol(a, b, refine=True), probs),
+                                                   max(repeat // 4, 5))
+    out["abs_pol_minimal single"] = median_us(cyc(ap.abs_pol_minimal, mins), repeat)
+    core, corem = ap._core("abs_pol"), ap._core("abs_pol_minimal")
+    lines, obs = probs[0]
+    data = core.pack(obs.slice_normal, lines.d[obs.slice_line])
+    out["  core abs_pol.solve (1 instance)"] = median_us(lambda: core.solve(data), repeat)
+    l3, o3 = mins[0]
+    data3 = corem.pack(o3.slice_normal, l3.d[o3.slice_line])
+    out["  core abs_pol_minimal.solve (1 instance)"] = median_us(lambda: corem.solve(data3), repeat)
+    nb = max(repeat // 20, 3)
+    L, O, rows = concat(probs[:batch])
+    out[f"abs_pol_batch per instance (B={batch})"] = median_us(lambda: ap.abs_pol_batch(L, O, rows), nb) / batch
+    Lm, Om, rowsm = concat(mins[:batch])
+    bm = batch * 5
+    rowsm_big = np.tile(rowsm, (5, 1))
+    out[f"abs_pol_minimal_batch per instance (B={bm})"] = median_us(
+        lambda: ap.abs_pol_minimal_batch(Lm, Om, rowsm_big), nb) / bm
+    datab = core.pack(np.stack([o.slice_normal for _, o in probs[:batch]]),
+                      np.stack([li.d[o.slice_line] for li, o in probs[:batch]]))
+    out[f"  core abs_pol.solve per instance (B={batch})"] = median_us(lambda: core.solve(datab), nb) / batch
+    data3b = corem.pack(np.stack([o.slice_normal for _, o in mins[:batch]] * 5),
+                        np.stack([li.d[o.slice_line] for li, o in mins[:batch]] * 5))
+    out[f"  core abs_pol_minimal.solve per instance (B={bm})"] = median_us(lambda: corem.solve(data3b), nb) / bm
+    return out
+
+
+TARGETS = {"abs_pol single": 600.0, "abs_pol_minimal single": 100.0}
+
+
+def target_of(name: str) -> float | None:
+    if name.startswith("abs_pol_batch"):
+        return 300.0
+    if name.startswith("abs_pol_minimal_batch"):
+        return 30.0
+    return TARGETS.get(name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--repeat", type=int, default=200)
+    p.add_argument("--batch", type=int, default=200)
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--check", action="store_true", help="exit 1 if a target is missed")
+    args = p.parse_args(argv)
+    rounds = [measure(args.repeat, args.batch, args.seed) for _ in range(args.rounds)]
+    best = {k: min(r[k] for r in rounds) for k in rounds[0]}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nabs_pol speed (median us; best of {args.rounds} rounds; numpy {np.__version__}; "
+          f"load average {load:.1f} on {os.cpu_count()} cores)")
+    print(f"{'entry':52s} {'us':>10s} {'target':>8s} {'ok':>4s}")
+    ok_all = True
+    for k, v in best.items():
+        tgt = target_of(k)
+        ok = "" if tgt is None else ("yes" if v <= tgt else "NO")
+        ok_all &= ok != "NO"
+        print(f"{k:52s} {v:10.1f} {'' if tgt is None else f'{tgt:.0f}':>8s} {ok:>4s}")
+    return 0 if (ok_all or not args.check) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
