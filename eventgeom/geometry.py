@@ -191,10 +191,19 @@ def cayley_unnormalised(s: Any) -> Array:
 
 
 def cayley_to_R(s: Any) -> Array:
-    """Rotation from Cayley parameters, shape (..., 3) -> (..., 3, 3)."""
+    """Rotation from Cayley parameters, shape (..., 3) -> (..., 3, 3), finite for any finite ``s``.
+
+    Written with ``c = sqrt(1 + s's)`` and ``u = s / c`` (``|u| < 1``):
+    ``R = (1 - 2 u'u) I + 2 [u]x / c + 2 u u'``, which neither overflows nor cancels for huge
+    parameters (rotations near 180 degrees).
+    """
     s = as_array(s, "s", (3,), batch=True, finite=False)
-    ss = np.sum(s * s, axis=-1)[..., None, None]
-    return cayley_unnormalised(s) / (1.0 + ss)
+    r = np.max(np.abs(s), axis=-1, keepdims=True)
+    r = np.where(r > 1.0, r, 1.0)
+    c = r * np.sqrt(np.sum((s / r) ** 2, axis=-1, keepdims=True) + (1.0 / r) ** 2)  # sqrt(1 + s's)
+    u = s / c
+    uu = np.sum(u * u, axis=-1)[..., None, None]
+    return (1.0 - 2.0 * uu) * np.eye(3) + 2.0 * skew(u / c) + 2.0 * u[..., :, None] * u[..., None, :]
 
 
 def R_to_cayley(R: Any) -> Array:

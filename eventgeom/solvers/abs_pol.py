@@ -87,7 +87,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DegenerateError
-from ..geometry import Pose
+from ..geometry import Pose, cayley_to_R, cross3, so3_exp
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import ORTH_WEIGHT, SolveInfo, check_problem, refine_pose
@@ -188,37 +188,6 @@ def _sigma2(resid: Array, dof: Array) -> Array:
     return np.sum(resid, axis=-1) / np.maximum(np.sum(np.maximum(dof, 0.0), axis=-1), 1.0)
 
 
-def _cross(a: Array, b: Array) -> Array:
-    """``a x b`` over the last axis (broadcasting), without ``np.cross``'s overhead."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
-
-
-def _skew(a: Array) -> Array:
-    """``[a]x`` (..., 3, 3) of (..., 3)."""
-    W = np.zeros(a.shape + (3,))
-    W[..., 0, 1], W[..., 0, 2] = -a[..., 2], a[..., 1]
-    W[..., 1, 0], W[..., 1, 2] = a[..., 2], -a[..., 0]
-    W[..., 2, 0], W[..., 2, 1] = -a[..., 1], a[..., 0]
-    return W
-
-
-def _exp(phi: Array) -> Array:
-    """Rodrigues ``exp([phi]x)`` (..., 3) -> (..., 3, 3), series near zero."""
-    th2 = np.sum(phi * phi, axis=-1)[..., None, None]
-    small = th2 < 1e-8
-    th = np.sqrt(np.where(small, 1.0, th2))
-    A = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
-    Bc = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / (th * th))
-    K = _skew(phi)
-    return _EYE + A * K + Bc * (K @ K)
-
-
 _EYE = np.eye(3)
 
 
@@ -239,20 +208,6 @@ def _solve3(M: Array, b: Array) -> Array:
     inv[..., 0, 2], inv[..., 1, 2], inv[..., 2, 2] = bb * f - c * e, c * d - a * f, a * e - bb * d
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.sum(inv * b[..., None, :], axis=-1) / det[..., None]
-
-
-def _cayley(s: Array) -> Array:
-    """``R(s) = R~(s) / (1 + s's)`` (..., 3) -> (..., 3, 3), finite for any finite ``s``.
-
-    Written with ``u = s / sqrt(1 + s's)`` (``|u| < 1``): ``R = (1 - 2 u'u) I + 2 [u]x / c + 2 u u'``,
-    ``c = sqrt(1 + s's)``, which neither overflows nor cancels for huge roots (near 180 degrees).
-    """
-    r = np.max(np.abs(s), axis=-1, keepdims=True)
-    r = np.where(r > 1.0, r, 1.0)
-    c = r * np.sqrt(np.sum((s / r) ** 2, axis=-1, keepdims=True) + (1.0 / r) ** 2)  # sqrt(1 + s's)
-    u = s / c
-    uu = np.sum(u * u, axis=-1)[..., None, None]
-    return (1.0 - 2.0 * uu) * _EYE + 2.0 * _skew(u / c) + 2.0 * u[..., :, None] * u[..., None, :]
 
 
 def _real_roots(s: Array, imag_tol: float, n_fallback: int) -> tuple[Array, Array]:
@@ -281,7 +236,7 @@ def _polish_rotations(R: Array, n: Array, d: Array, steps: int, C: Array | None 
     for _ in range(steps):
         a = d[:, None] @ np.swapaxes(R, -1, -2)  # R d_s: (B, K, S, 3)
         r = np.sum(a * n[:, None], axis=-1)
-        J = _cross(a, n[:, None])
+        J = cross3(a, n[:, None])
         if C is not None:
             var = np.sum(a[..., :, None] * C[:, None] * a[..., None, :], axis=(-1, -2))
             with np.errstate(divide="ignore"):
@@ -294,7 +249,7 @@ def _polish_rotations(R: Array, n: Array, d: Array, steps: int, C: Array | None 
         Jtr = np.sum(Jw * r[..., None], axis=-2)
         tr = (JtJ[..., 0, 0] + JtJ[..., 1, 1] + JtJ[..., 2, 2])[..., None, None]
         JtJ = JtJ + (1e-12 * tr + 1e-300) * _EYE
-        R = _exp(-_solve3(JtJ, Jtr)) @ R
+        R = so3_exp(-_solve3(JtJ, Jtr)) @ R
     return R
 
 
@@ -325,7 +280,7 @@ def _translations_costs(R: Array, d: Array, m: Array, n: Array, G: Array, w: flo
     a = d[:, None] @ Rt  # R d: (B, K, S, 3)
     b = m[:, None] @ Rt  # R m
     Gk = G[:, None]  # (B, 1, S, 3, 3)
-    A = _cross(Gk, a[..., None, :])  # G [a]x: row i is G_i x a, (B, K, S, 3, 3)
+    A = cross3(Gk, a[..., None, :])  # G [a]x: row i is G_i x a, (B, K, S, 3, 3)
     y = np.sum(Gk * b[..., None, :], axis=-1)  # G b : (B, K, S, 3)
     B_, K, S = A.shape[:3]
     A = A.reshape(B_, K, 3 * S, 3)
@@ -338,7 +293,7 @@ def _translations_costs(R: Array, d: Array, m: Array, n: Array, G: Array, w: flo
     t = _solve3(M, (At @ y[..., None])[..., 0])
     res = y - (A @ t[..., None])[..., 0]
     t = t + _solve3(M, (At @ res[..., None])[..., 0])
-    l = b + _cross(t[:, :, None], a)
+    l = b + cross3(t[:, :, None], a)
     gl = np.sum(Gk * l[..., None, :], axis=-1)
     num = np.sum(gl * gl, axis=-1)
     den = l[..., 0] ** 2 + l[..., 1] ** 2
@@ -414,7 +369,7 @@ def _rotations(s: Array, Qs: Array, imag_tol: float, n_fallback: int) -> tuple[A
     """Rotations (B, F*N, 3, 3) and keep-mask of roots ``s`` (B, F, N, 3) solved in frames ``Qs``."""
     B, F, N = s.shape[:3]
     sr, keep = _real_roots(s.reshape(B, F * N, 3), imag_tol, n_fallback)
-    R = _cayley(sr).reshape(B, F, N, 3, 3) @ Qs[None, :, None]
+    R = cayley_to_R(sr).reshape(B, F, N, 3, 3) @ Qs[None, :, None]
     R = R.reshape(B, F * N, 3, 3)
     return np.where(keep[..., None, None], R, _EYE), keep
 
