@@ -63,43 +63,45 @@ def speed_table(seed: int = 0) -> None:
           "linear velocity 1.1 s, optimised velocity 0.9 s per call)")
 
 
+def _trial(i: int, seed: int) -> list[float]:
+    """One reference-protocol trial: errors of every method (same scene for both normal fits)."""
+    out: list[float] = []
+    for fit in ("reference", "svd"):
+        sc = reference_scene(np.random.default_rng([seed, i]), normal_fit=fit, **REF)
+        w0 = sc.obs.window(0)
+        p = solvers.abs_lin(sc.lines, w0, refine=False)[0]
+        v = solvers.vel_lin(sc.lines, sc.obs, sc.pose)[0]
+        out += [rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
+                velocity_error_pct(sc.velocity.omega, v.omega), velocity_error_pct(sc.velocity.v, v.v)]
+    q = solvers.abs_lin(sc.lines, w0)[0]
+    f = solvers.refine_pose(sc.lines, w0, sc.pose, orth_weight=0.0)  # the floor: LSQ from the truth
+    o = solvers.vel_opt(sc.lines, sc.obs, sc.pose)[0]
+    of = solvers.vel_opt(sc.lines, sc.obs, sc.pose, init=sc.velocity)[0]
+    for a, b in ((q, f),):
+        out += [rotation_error_deg(sc.pose.R, a.R), translation_error_pct(sc.pose.t, a.t),
+                rotation_error_deg(sc.pose.R, b.R), translation_error_pct(sc.pose.t, b.t)]
+    for a in (o, of):
+        out += [velocity_error_pct(sc.velocity.omega, a.omega), velocity_error_pct(sc.velocity.v, a.v)]
+    return out
+
+
 def accuracy_table(trials: int, seed: int = 1) -> None:
-    rng = np.random.default_rng(seed)
-    keys = ["abs_lin R", "abs_lin t", "refined R", "refined t", "vel_lin w", "vel_lin v",
-            "vel_opt w", "vel_opt v", "ref-fit lin R", "ref-fit lin t", "ref-fit vel_lin w", "ref-fit vel_lin v"]
-    out = np.zeros((trials, len(keys)))
-    for i in range(trials):
-        ss = np.random.SeedSequence([seed, i])
-        for k, fit in enumerate(("svd", "reference")):
-            sc = reference_scene(np.random.default_rng(ss), normal_fit=fit, **REF)
-            w0 = sc.obs.window(0)
-            p = solvers.abs_lin(sc.lines, w0, refine=False)[0]
-            v = solvers.vel_lin(sc.lines, sc.obs, sc.pose)[0]
-            row = [rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t)]
-            if k == 0:
-                q = solvers.abs_lin(sc.lines, w0)[0]
-                o = solvers.vel_opt(sc.lines, sc.obs, sc.pose)[0]
-                out[i, :8] = row + [rotation_error_deg(sc.pose.R, q.R), translation_error_pct(sc.pose.t, q.t),
-                                    velocity_error_pct(sc.velocity.omega, v.omega),
-                                    velocity_error_pct(sc.velocity.v, v.v),
-                                    velocity_error_pct(sc.velocity.omega, o.omega),
-                                    velocity_error_pct(sc.velocity.v, o.v)]
-            else:
-                out[i, 8:] = row + [velocity_error_pct(sc.velocity.omega, v.omega),
-                                    velocity_error_pct(sc.velocity.v, v.v)]
-        del rng
-        rng = None  # noqa: F841 - trials are seeded individually
-    med = np.median(out, axis=0)
-    ref = {"abs_lin": (0.45, 2.2), "vel_lin": (5.3, 1.07), "vel_opt": (2.2, 0.49)}
-    print(f"\nAccuracy on the reference protocol, median over {trials} trials (reference's metrics):")
-    print(f"{'method':<38} {'ours':>18} {'reference / target':>24}")
-    print(f"{'abs_lin, reference fit, no refine':<38} {med[8]:>8.3f}° {med[9]:>7.2f}% {'0.45° / 2.2 % (ref)':>24}")
-    print(f"{'abs_lin, svd fit, no refine':<38} {med[0]:>8.3f}° {med[1]:>7.2f}%")
-    print(f"{'abs_lin, refined (default)':<38} {med[2]:>8.3f}° {med[3]:>7.2f}% {'<= 0.055° / 0.27 %':>24}")
-    print(f"{'vel_lin, reference fit':<38} {med[10]:>8.2f}% {med[11]:>7.2f}% {'5.3 % / 1.07 % (ref)':>24}")
-    print(f"{'vel_lin, svd fit (default)':<38} {med[4]:>8.2f}% {med[5]:>7.2f}%")
-    print(f"{'vel_opt (default)':<38} {med[6]:>8.2f}% {med[7]:>7.2f}% {'< 2.2 % / 0.49 % (ref)':>24}")
-    _ = ref
+    med = np.median(np.array([_trial(i, seed) for i in range(trials)]), axis=0)
+    rows = [
+        ("abs_lin, reference fit, no refine (a)", med[0], med[1], "deg/%", "0.45 / 2.2 (reference)"),
+        ("abs_lin, svd fit, no refine", med[4], med[5], "deg/%", ""),
+        ("abs_lin, refined (default) (b, c)", med[8], med[9], "deg/%", "<= 0.055 / 0.27; PoseLib 0.061 / 0.31"),
+        ("  floor: LSQ of every event from truth", med[10], med[11], "deg/%", "0.049 / 0.24 (other trials)"),
+        ("vel_lin, reference fit (a)", med[2], med[3], "%/%", "5.3 / 1.07 (reference)"),
+        ("vel_lin, svd fit (default)", med[6], med[7], "%/%", ""),
+        ("vel_opt (default) (b)", med[12], med[13], "%/%", "< 2.2 / 0.49 (reference)"),
+        ("  floor: vel_opt from the truth", med[14], med[15], "%/%", "1.92 / 0.40 (other trials)"),
+    ]
+    print(f"\nAccuracy on the reference protocol: medians over {trials} trials (the reference's metrics;")
+    print("rotation: largest column angle, t: |t - t^|/|t|, velocities: |x - x^|/(|x| + |x^|)).")
+    print(f"{'method':<42} {'R or w':>9} {'t or v':>9}  unit    reference / target")
+    for name, a, b, unit, ref in rows:
+        print(f"{name:<42} {a:>9.4f} {b:>9.4f}  {unit:<7} {ref}")
 
 
 if __name__ == "__main__":
