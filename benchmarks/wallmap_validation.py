@@ -1,10 +1,19 @@
 """Validation of the wall map of ``ecd_shapes_rotation`` beside the issue's targets (issue 5, part 2).
 
-Prints one row per map variant: the committed map, a fresh build with the defaults, the variants
-without the camera offset (plain ground truth) and with the final fit to the real events, and the
-crude baseline of the issue (segments of four slow frames lifted onto the plane, no merging).
-Columns: number of segments, held-out frames median (px), real events median (px) and fraction
-within 2 px, build time (s). Targets: held-out <= 0.80 px, events <= 0.45 px and >= 92 %.
+Prints one row per map variant: the committed map, a fresh build with the defaults, the previous
+defaults (detections merged only within 4 mm: some edges split into two copies), looser
+consistency (``min_ratio=0.1``: more copies), the variants without the camera offset (plain ground
+truth), with sub-pixel edge localisation, with longer
+segments (``end_quantile=0.8``), with the final fit to the real events (circular: an upper bound of
+what any line placement can reach on this metric, not a map to use), and the crude baseline of the
+issue (segments of four slow frames lifted onto the plane, no merging). Then diagnostics of the
+event metric's floor: the same maps scored at the locally smoothed ground truth (the
+motion-capture jitter of the first 0.5 s), and the events that no edge can explain (> 8 px from
+every map segment; isolated events without a neighbour within 3 px and 10 ms).
+Columns: number of segments, pairs of segments that look like two copies of one edge
+(:func:`eventgeom.wallmap.duplicate_pairs`; the issue asks for one segment per edge, and copies
+lower the event distances artificially), held-out frames median (px), real events median (px)
+and fraction within 2 px, build time (s). Targets: held-out <= 0.80 px, events <= 0.45 px and >= 92 %.
 
     python benchmarks/wallmap_validation.py [--fast]
 
@@ -53,7 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     if not args.fast:
         variants = [
             ("build_map() defaults", {}),
+            ("  max_offset=4 mm (previous)", {"max_offset": 0.004}),
+            ("  min_ratio=0.1 (looser)", {"min_ratio": 0.1}),
             ("  plain GT (hand_eye=False)", {"hand_eye": False}),
+            ("  subpixel=True", {"subpixel": True}),
+            ("  end_quantile=0.8 (longer)", {"end_quantile": 0.8}),
             ("  + refine_events (circular)", {"refine_events": True}),
             ("  plain GT + refine_events", {"hand_eye": False, "refine_events": True}),
         ]
@@ -64,15 +77,48 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         rows.append(("crude: 4 frames, no merging", crude_map(rec), time.perf_counter() - t0))
     T = wm.TARGETS
-    print(f"{'map':<32}{'segs':>6}{'held-out px':>13}{'events px':>11}{'<= 2 px':>9}{'build s':>9}"
+    print(f"{'map':<32}{'segs':>6}{'copies':>7}{'held-out px':>13}{'events px':>11}{'<= 2 px':>9}{'build s':>9}"
           f"{'offset (cm)':>20}")
-    print(f"{'targets':<32}{'':>6}{'<= ' + format(T['held_out_median_px'], '.2f'):>13}"
+    print(f"{'targets':<32}{'':>6}{'0':>7}{'<= ' + format(T['held_out_median_px'], '.2f'):>13}"
           f"{'<= ' + format(T['events_median_px'], '.2f'):>11}{'>= 92%':>9}")
     for name, m, dt in rows:
         v = wm.validate_map(rec, m)
         off = " ".join(f"{100 * x:.1f}" for x in m.camera_offset)
-        print(f"{name:<32}{len(m):>6}{v['held_out_median_px']:>13.3f}{v['events_median_px']:>11.3f}"
+        print(f"{name:<32}{len(m):>6}{len(wm.duplicate_pairs(m)):>7}{v['held_out_median_px']:>13.3f}{v['events_median_px']:>11.3f}"
               f"{100 * v['events_within_2px']:>8.1f}%{dt:>9.1f}{off:>20}")
+    print()
+    print("diagnostics of the event metric (same maps; smoothed GT: smoothed_poses_at half-window)")
+    print(f"{'map':<32}{'plain GT':>16}{'smoothed 50 ms':>16}{'smoothed 100 ms':>16}")
+    for name, m, _ in rows:
+        cells = []
+        for sm in (None, 0.05, 0.1):
+            v = wm.validate_map(rec, m, held_out_frames=[], pose_smoothing=sm)
+            cells.append(f"{v['events_median_px']:.3f}/{100 * v['events_within_2px']:.1f}%")
+        print(f"{name:<32}" + "".join(f"{c:>16}" for c in cells))
+    near, _ = wm.event_distances(wm.with_camera_offset(rec, rows[0][1].camera_offset), rows[0][1])
+    ev = rec.events
+    from scipy.spatial import cKDTree
+
+    pts = np.stack([np.asarray(ev.x, float), np.asarray(ev.y, float), np.asarray(ev.t, float) * 300.0], 1)
+    iso = cKDTree(pts).query_ball_point(pts, 3.0, return_length=True) <= 1  # 3 px ~ 10 ms
+    print(f"events > 8 px from every committed segment: {100 * np.mean(near > 8):.1f}% "
+          f"(ceiling of 'within 2 px' if they are noise: {100 * np.mean(near <= 8):.1f}%); "
+          f"2-8 px: {100 * np.mean((near > 2) & (near <= 8)):.1f}%; isolated (no neighbour within "
+          f"3 px and 10 ms): {100 * np.mean(iso):.1f}%")
+    # idea: do ON and OFF events sit on either side of the edge line (gradient peak)?
+    cm = rows[0][1]
+    recc = wm.with_camera_offset(rec, cm.camera_offset)
+    near, D = wm.event_distances(recc, cm)
+    k = np.argmin(np.where(np.isnan(D), np.inf, D), axis=1)
+    uv = rec.camera.undistort_pixels(np.stack([np.asarray(ev.x, float), np.asarray(ev.y, float)], 1))
+    R, t = recc.trajectory.poses_at(np.clip(np.asarray(ev.t, float), *rec.trajectory.time_range))
+    pe = wm.project_points(rec.camera.K, R, t, cm.segments[k])
+    sd = wm._point_line_dist(uv, pe[:, 0], pe[:, 1])  # + = left of LSD's direction (one fixed side)
+    pol = np.asarray(ev.p)
+    on, off = (near < 2) & (pol == 1), (near < 2) & (pol == 0)
+    print(f"signed distance to the nearest edge line (events within 2 px; + = one fixed side of the "
+          f"edge): ON median {np.median(sd[on]):+.3f} px (n={on.sum()}), OFF median "
+          f"{np.median(sd[off]):+.3f} px (n={off.sum()})")
     v = wm.validate_map(rec, rows[0][1])
     print()
     print("committed map:")

@@ -16,7 +16,7 @@ Pipeline (:func:`build_map`, parameters in :data:`BUILD_DEFAULTS`)
    motion-capture pose (about 2.5 cm): the plane comes out vertical in the motion-capture frame
    (normal ~ -x) and much better determined than without it;
 4. lift every detection onto the plane (:func:`lift_segments`), merge the repeated detections of one
-   edge across frames (same signed LSD direction, same line within 4 mm, overlapping) and keep the
+   edge across frames (same signed LSD direction, same line within 10 mm, overlapping) and keep the
    edges detected in at least 2 frames and 20 % of the frames that see them
    (:func:`merge_detections`);
 5. refine each merged edge: a robust least-squares fit of its in-plane line to the endpoints of all
@@ -28,7 +28,14 @@ Pipeline (:func:`build_map`, parameters in :data:`BUILD_DEFAULTS`)
    lines to those events.
 
 Validation: :func:`validate_map` (targets in :data:`TARGETS`); ``benchmarks/wallmap_validation.py``
-prints the numbers beside the targets.
+prints the numbers beside the targets. Measured on the committed map (55 segments, no two of them
+copies of one edge, :func:`duplicate_pairs`): held-out frames 0.654 px (target <= 0.8), real events
+93.2 % within 2 px (>= 92 %), real events median 0.562 px (target <= 0.45, not reached). The
+median's floor is the plain interpolated ground truth: lines fitted to the validation events
+themselves (:func:`refine_with_events`, circular) reach only 0.500 px; at the locally smoothed
+ground truth (``pose_smoothing``, a diagnostic) the same map gives 0.505 px (50 ms half-window).
+Merging detections within 10 mm instead of 4 mm gave the consistency gain: with 4 mm some edges
+were split into two copies 4 mm apart and others dropped by the consistency test.
 
 Frames and conventions
 ----------------------
@@ -72,8 +79,9 @@ if TYPE_CHECKING:
 __all__ = [
     "FRAME_POSE_OFFSET", "BUILD_DEFAULTS", "TARGETS", "Detections", "WallMap", "frame_poses",
     "smoothed_poses_at", "with_camera_offset", "angular_speed_deg", "pose_jitter_deg", "slow_frames",
-    "default_split", "undistort_frame", "log_image", "detect_segments", "estimate_wall_plane",
-    "lift_segments", "project_points", "merge_detections", "label_support", "refine_with_events",
+    "default_split", "undistort_frame", "log_image", "detect_segments", "subpixel_edges", "estimate_wall_plane",
+    "lift_segments", "project_points", "merge_detections", "duplicate_pairs", "label_support",
+    "refine_with_events",
     "build_map", "save_map", "load_map", "default_map_path", "cache_dir", "event_distances",
     "held_out_errors", "validate_map", "format_validation", "register_cli",
 ]
@@ -343,6 +351,69 @@ def detect_segments(rec: Any, frames: Any, min_length: float = 8.0, border: floa
         out_uv.append(seg)
     return Detections(np.concatenate(out_f) if out_f else np.zeros(0, np.int64),
                       np.concatenate(out_uv) if out_uv else np.zeros((0, 2, 2)))
+
+
+def subpixel_edges(rec: Any, det: Detections, log_eps: float = 8.0, n_samples: int = 20,
+                   half_width: float = 2.0, step: float = 0.25, max_shift: float = 1.5,
+                   progress: bool = False) -> Detections:
+    """Move every detection onto the sub-pixel peak of the log-intensity gradient across it.
+
+    For each segment, ``n_samples`` points between 10 % and 90 % of its length are sampled along its
+    normal over ``+- half_width`` px (``step``); at each, the peak of ``|d log(I + log_eps) / d
+    normal|`` (the undistorted frame's log image in floating point, no 8-bit rounding) is
+    located with a parabolic fit. The log image is sampled with cubic splines and differentiated
+    along the normal (bilinear samples of its gradient would pull every peak onto the pixel grid,
+    by up to 0.3 px). A line ``shift = a + b s`` (``s`` in 0..1 along the segment) is
+    fitted to the peaks within 0.75 px of their median (at least 5), and the endpoints are moved
+    by it along the normal; segments whose shift would exceed ``max_shift`` px, or with too few
+    peaks, are left as LSD placed them. Frames are read and undistorted again (loop over frames;
+    vectorised over segments and samples).
+
+    Returns
+    -------
+    Detections
+        Same frames and directions, endpoints moved (undistorted pixels).
+    """
+    from scipy.ndimage import map_coordinates, spline_filter
+    from tqdm.auto import tqdm
+
+    if len(det) == 0:
+        return det
+    uv = det.uv.copy()
+    offs = np.arange(-half_width, half_width + 1e-9, step)
+    s = np.linspace(0.1, 0.9, n_samples)
+    for f in tqdm(np.unique(det.frame), desc="sub-pixel edges", disable=not progress, leave=False):
+        idx = np.flatnonzero(det.frame == f)
+        img = undistort_frame(_read_frame(rec.image_paths[f]), rec.camera).astype(float)
+        coef = spline_filter(np.log(img + log_eps), order=3)
+        a, dv = uv[idx, 0], uv[idx, 1] - uv[idx, 0]
+        u = dv / np.maximum(np.linalg.norm(dv, axis=1, keepdims=True), 1e-12)
+        nr = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        P = (a[:, None, None] + s[None, :, None, None] * dv[:, None, None]
+             + offs[None, None, :, None] * nr[:, None, None])  # (S, n_samples, n_offs, 2)
+        lg = map_coordinates(coef, [P[..., 1].ravel(), P[..., 0].ravel()], order=3, mode="nearest",
+                             prefilter=False).reshape(P.shape[:-1])
+        G = np.abs(np.gradient(lg, step, axis=2))
+        k = np.argmax(G, axis=2)
+        valid = (k > 0) & (k < offs.size - 1)
+        kk = np.clip(k, 1, offs.size - 2)[..., None]
+        g0, g1, g2 = (np.take_along_axis(G, kk + j, axis=2)[..., 0] for j in (-1, 0, 1))
+        den = g0 - 2.0 * g1 + g2
+        frac = np.where(den < 0, 0.5 * (g0 - g2) / np.where(den < 0, den, -1.0), 0.0)
+        o = offs[kk[..., 0]] + np.clip(frac, -0.5, 0.5) * step
+        med = np.median(np.where(valid, o, np.nan), axis=1, keepdims=True) if valid.any() else o
+        w = (valid & (np.abs(o - med) < 0.75)).astype(float)
+        # weighted least squares of o = c0 + c1 s per segment (closed-form 2x2 normal equations)
+        S0, S1, S2 = w.sum(1), (w * s).sum(1), (w * s * s).sum(1)
+        T0, T1 = (w * o).sum(1), (w * o * s).sum(1)
+        det2 = S0 * S2 - S1 ** 2
+        ok = (S0 >= 5) & (det2 > 1e-9)
+        c1 = np.where(ok, (S0 * T1 - S1 * T0) / np.where(ok, det2, 1.0), 0.0)
+        c0 = np.where(ok, (T0 - c1 * S1) / np.maximum(S0, 1.0), 0.0)
+        sh = np.stack([c0, c0 + c1], axis=1)  # shift at s = 0 and s = 1
+        ok &= np.all(np.abs(sh) <= max_shift, axis=1)
+        uv[idx] += np.where(ok[:, None, None], sh[..., None] * nr[:, None, :], 0.0)
+    return Detections(det.frame, uv)
 
 
 def _valid_undistorted_mask(cam: PinholeCamera, border: float) -> NDArray[np.bool_]:
@@ -890,6 +961,38 @@ def merge_detections(rec: Any, det: Detections, plane_n: Any, plane_d: float, *,
     return out, label
 
 
+def duplicate_pairs(wmap: WallMap, max_angle_deg: float = 8.0, max_offset: float = 0.010,
+                    min_overlap: float = -0.002) -> NDArray[np.int64]:
+    """Pairs of map segments that look like two copies of one edge.
+
+    A pair ``(i, j)``, ``i < j``, qualifies when the segments have the same signed direction (LSD
+    keeps the dark side on a fixed hand, so the two borders of a strip do not qualify) within
+    ``max_angle_deg``, both endpoints of ``j`` lie within ``max_offset`` metres of ``i``'s line, and
+    their extents along ``i`` overlap by more than ``min_overlap`` metres (a small gap counts).
+    A map with one segment per edge has none; copies would lower the event distances artificially
+    (each event picks the nearer copy).
+
+    Returns
+    -------
+    ndarray, shape (P, 2)
+        Index pairs.
+    """
+    o, e1, e2 = _in_plane_basis(wmap.plane_n, wmap.plane_d)
+    S = np.stack([(wmap.segments - o) @ e1, (wmap.segments - o) @ e2], axis=-1)  # (K, 2, 2)
+    u = S[:, 1] - S[:, 0]
+    u = u / np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    nrm = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    cos = u @ u.T
+    off = np.abs(np.einsum("ik,ijek->ije", nrm, S[None] - S[:, None, None, 0])).max(axis=2)  # (K, K)
+    si = np.einsum("ik,iek->ie", u, S)  # (K, 2)
+    sj = np.einsum("ik,jek->ije", u, S)  # (K, K, 2)
+    ovl = np.minimum(si.max(1)[:, None], sj.max(2)) - np.maximum(si.min(1)[:, None], sj.min(2))
+    ok = (cos > np.cos(np.radians(max_angle_deg))) & (off < max_offset) & (ovl > min_overlap)
+    ok = ok | ok.T  # symmetric: either one's endpoints within max_offset of the other's line
+    i, j = np.nonzero(np.triu(ok, 1))
+    return np.stack([i, j], axis=1).astype(np.int64)
+
+
 def _inside(cam: PinholeCamera, uv: Array, margin: float) -> NDArray[np.bool_]:
     ok = np.all(np.isfinite(uv), axis=-1)
     with np.errstate(invalid="ignore"):
@@ -912,13 +1015,17 @@ def _segment_distance_matrix(p: Array, a: Array, b: Array) -> Array:
 
 
 def event_distances(rec: Any, wmap: WallMap, events: Any = None, time_offset: float = 0.0,
-                    chunk: int = 4096) -> tuple[Array, Array]:
+                    chunk: int = 4096, pose_smoothing: float | None = None) -> tuple[Array, Array]:
     """Distance (undistorted px) of each real event to every projected map segment.
 
     Each event's pixel is undistorted (``camera.undistort_pixels``); the map is projected at the
     ground-truth pose interpolated at the event's own time ``+ time_offset`` (the first 0.5 s cannot
     resolve an event-clock offset, so 0 by default; times before the first ground-truth sample use
     that sample). Vectorised over events and segments, in chunks of ``chunk`` events.
+
+    ``pose_smoothing`` (seconds, default ``None``: the plain interpolated ground truth, the issue's
+    metric) instead projects at the locally smoothed ground truth (:func:`smoothed_poses_at` with
+    that half-window): a diagnostic of how much of the residual is motion-capture jitter.
 
     Returns
     -------
@@ -935,7 +1042,10 @@ def event_distances(rec: Any, wmap: WallMap, events: Any = None, time_offset: fl
     D = np.empty((E, Kn))
     for a0 in range(0, E, chunk):
         a = slice(a0, min(E, a0 + chunk))
-        R, t = rec.trajectory.poses_at(ts[a])
+        if pose_smoothing:
+            R, t = smoothed_poses_at(rec, ts[a], half_window=pose_smoothing)
+        else:
+            R, t = rec.trajectory.poses_at(ts[a])
         seg = np.broadcast_to(wmap.segments[None], (R.shape[0],) + wmap.segments.shape)
         p = project_points(cam.K, R, t, seg)  # (A, K, 2, 2)
         D[a] = _point_segment_dist(uv[a, None, :], p[:, :, 0], p[:, :, 1])
@@ -975,6 +1085,8 @@ def held_out_errors(rec: Any, wmap: WallMap, frames: Any, det: Detections | None
         Map segment index of each error.
     """
     frames = np.atleast_1d(np.asarray(frames, dtype=np.int64))
+    if frames.size == 0 or len(wmap) == 0:
+        return np.zeros(0), np.zeros(0, np.int64)
     if det is None:
         det = detect_segments(rec, frames, min_length=BUILD_DEFAULTS["min_length_px"],
                               log_eps=BUILD_DEFAULTS["log_eps"])
@@ -1001,7 +1113,7 @@ TARGETS = {"held_out_median_px": 0.8, "events_median_px": 0.45, "events_within_2
 
 
 def validate_map(rec: Any, wmap: WallMap, held_out_frames: Any = None, det: Detections | None = None,
-                 radius: float = 2.0) -> dict[str, Any]:
+                 radius: float = 2.0, pose_smoothing: float | None = None) -> dict[str, Any]:
     """Validation numbers of a map (see the issue's targets, :data:`TARGETS`).
 
     Parameters
@@ -1012,6 +1124,9 @@ def validate_map(rec: Any, wmap: WallMap, held_out_frames: Any = None, det: Dete
         Frames not used to build the map; default the held-out part of :func:`default_split`.
     det : Detections, optional
         Precomputed detections of the held-out frames.
+    pose_smoothing : float, optional
+        Diagnostic only: project the map for the events at the smoothed ground truth
+        (:func:`event_distances`); ``None`` (default) is the issue's metric.
 
     Poses are the interpolated ground truth (frames at ``+ FRAME_POSE_OFFSET``, events at their own
     time), moved by the map's ``camera_offset`` if it has one.
@@ -1031,7 +1146,7 @@ def validate_map(rec: Any, wmap: WallMap, held_out_frames: Any = None, det: Dete
         held_out_frames = default_split(rec)[1]
     held_out_frames = np.atleast_1d(np.asarray(held_out_frames, dtype=np.int64))
     err, _ = held_out_errors(rec, wmap, held_out_frames, det)
-    nearest, D = event_distances(rec, wmap)
+    nearest, D = event_distances(rec, wmap, pose_smoothing=pose_smoothing)
     out: dict[str, Any] = {
         "held_out_median_px": float(np.median(err)) if err.size else float("nan"),
         "held_out_n": int(err.size),
@@ -1054,9 +1169,9 @@ def validate_map(rec: Any, wmap: WallMap, held_out_frames: Any = None, det: Dete
 # ---------------------------------------------------------------------------------------------- build
 BUILD_DEFAULTS: dict[str, Any] = {
     "max_speed_deg": 25.0, "max_jitter_deg": 0.12, "held_out_every": 3, "min_length_px": 5.0,
-    "log_eps": 8.0, "min_frames": 2, "min_ratio": 0.2, "max_angle_deg": 3.0, "max_offset": 0.004,
+    "log_eps": 8.0, "min_frames": 2, "min_ratio": 0.2, "max_angle_deg": 3.0, "max_offset": 0.010,
     "max_gap": 0.01, "end_quantile": 0.35, "refine_plane": False, "support_radius": 2.0,
-    "hand_eye": True, "refine_events": False, "plane_max_speed_deg": 40.0,
+    "hand_eye": True, "refine_events": False, "plane_max_speed_deg": 40.0, "subpixel": False,
 }
 """Parameters of :func:`build_map` (all documented there)."""
 
@@ -1072,7 +1187,7 @@ def default_map_path() -> Path:
     return Path(__file__).resolve().parent / "data" / DEFAULT_MAP_NAME
 
 
-_CACHE_VERSION = 1  # bump when the pipeline changes so that old cached maps are not reused
+_CACHE_VERSION = 2  # bump when the pipeline changes so that old cached maps are not reused
 
 
 def _cache_key(rec: Any, params: dict[str, Any]) -> str:
@@ -1097,6 +1212,12 @@ def build_map(rec: Any, progress: bool = True, cache: bool = True, frames: Any =
     :func:`merge_detections` (``min_frames``, ``min_ratio``, ``max_angle_deg``, ``max_offset``,
     ``max_gap``, ``end_quantile``, ``refine_plane``), then :func:`label_support` (events within
     ``support_radius`` px). Defaults in :data:`BUILD_DEFAULTS`.
+
+    ``subpixel=True`` moves every detection onto the sub-pixel peak of the log-intensity gradient
+    (:func:`subpixel_edges`) before the plane and the merge (off by default: measured on
+    ``shapes_rotation`` it lowers the event median by only 0.01 px, 0.562 -> 0.551, and moves the
+    map off the LSD segments that the held-out check measures against, 0.654 -> 0.843 px, above
+    the 0.8 px target; see ``benchmarks/wallmap_validation.py``).
 
     ``hand_eye=True`` also fits the optical centre's offset from the motion-capture pose with the
     plane (:func:`estimate_wall_plane` ``camera_offset``) and builds the map with the corrected
@@ -1143,6 +1264,8 @@ def build_map(rec: Any, progress: bool = True, cache: bool = True, frames: Any =
     bar.set_postfix_str(f"LSD on {plane_frames.size} frames")
     det_plane = detect_segments(rec, plane_frames, min_length=p["min_length_px"], log_eps=p["log_eps"],
                                 progress=progress)
+    if p["subpixel"]:
+        det_plane = subpixel_edges(rec, det_plane, log_eps=p["log_eps"], progress=progress)
     det = det_plane.select(np.isin(det_plane.frame, frames))
     bar.update()
     bar.set_postfix_str("wall plane")

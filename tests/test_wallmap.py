@@ -191,6 +191,24 @@ def test_merged_lines_fit_their_detections_to_the_noise_level() -> None:
 
 
 # ------------------------------------------------------------------------------------ events / validation
+def test_duplicate_pairs_finds_copies_of_one_edge_only() -> None:
+    rng = np.random.default_rng(14)
+    sc = _scene(rng, n_frames=3, n_segments=6)
+    n, d = sc.plane
+    seg = sc.segments
+    e = np.cross(n, seg[0, 1] - seg[0, 0])
+    e /= np.linalg.norm(e)
+    copy = seg[0] + 0.004 * e  # 4 mm beside edge 0, same direction: a copy
+    strip = seg[0, ::-1] + 0.004 * e  # same place, opposite LSD direction: the other border of a strip
+    far = seg[0] + 0.03 * e  # a parallel edge 3 cm away
+    allseg = np.concatenate([seg, copy[None], strip[None], far[None]])
+    wmap = wm.WallMap(allseg, n, d, np.full(allseg.shape[0], 3))
+    pairs = wm.duplicate_pairs(wmap)
+    assert [0, 6] in pairs.tolist()
+    assert not np.any(np.isin(pairs, [7, 8]))
+    assert wm.duplicate_pairs(wm.WallMap(seg, n, d, np.full(6, 3))).shape == (0, 2)
+
+
 def test_event_distances_and_support() -> None:
     rng = np.random.default_rng(9)
     sc = _scene(rng, n_frames=4, n_segments=5)
@@ -216,6 +234,25 @@ def test_event_distances_and_support() -> None:
     assert lab.support[0] == 40
     assert np.all(lab.support[1:] == np.sum(D[:, 1:] < 2.0, axis=0))
     assert len(lab.event_supported(20)) == 1
+
+
+def test_event_distances_pose_smoothing_is_neutral_on_a_steady_camera() -> None:
+    rng = np.random.default_rng(13)
+    sc = _scene(rng, n_frames=4, n_segments=5)
+    n, d = sc.plane
+    wmap = wm.WallMap(sc.segments, n, d, np.full(5, 4))
+    P = sc.true_poses[0]
+    times = np.linspace(0.0, 1.0, 21)
+    steady = SimpleNamespace(camera=CAM, trajectory=Trajectory.from_poses(times, [P] * times.size))
+    uv = rng.uniform([20, 20], [220, 160], (30, 2))
+    ev = SimpleNamespace(t=rng.uniform(0.1, 0.9, 30), x=uv[:, 0], y=uv[:, 1], p=np.ones(30, int))
+    a, _ = wm.event_distances(steady, wmap, ev)
+    b, _ = wm.event_distances(steady, wmap, ev, pose_smoothing=0.05)
+    assert np.all(np.isfinite(a))
+    np.testing.assert_allclose(b, a, atol=1e-6)
+    # no held-out frame: no held-out error (validate_map reports NaN)
+    err, seg = wm.held_out_errors(steady, wmap, [])
+    assert err.shape == (0,) and seg.shape == (0,)
 
 
 def test_held_out_errors_are_zero_for_the_true_map() -> None:
@@ -265,6 +302,32 @@ def test_detect_segments_on_a_rendered_square(tmp_path) -> None:  # noqa: ANN001
         # LSD on a sharp step edge: within 0.5 px of the pixel-centre convention's edge
         np.testing.assert_allclose(xs, [79.5, 159.5], atol=0.5)
         np.testing.assert_allclose(ys, [59.5, 119.5], atol=0.5)
+
+
+def test_subpixel_edges_moves_detections_onto_the_log_gradient_peak(tmp_path) -> None:  # noqa: ANN001
+    cv2 = pytest.importorskip("cv2")
+    # a slanted edge whose log intensity is a tanh step centred on x0(y) = 100.3 + 0.02 (y - 90):
+    # the peak of |d log(I + 8) / dx| is exactly on it
+    yy, xx = np.mgrid[0:180, 0:240].astype(float)
+    x0 = 100.3 + 0.02 * (yy - 90.0)
+    L = np.log(60.0) + 1.2 * np.tanh((xx - x0) / 1.2)  # 18..199: no clipping at 255
+    img = np.clip(np.rint(np.exp(L) - 8.0), 0, 255).astype(np.uint8)
+    path = tmp_path / "edge.png"
+    cv2.imwrite(str(path), img)
+    rec = SimpleNamespace(camera=CAM, image_paths=[path], image_times=np.array([0.0]))
+    y = np.array([40.0, 140.0])
+    true = np.stack([100.3 + 0.02 * (y - 90.0), y], axis=1)
+    # three detections of the edge, 0.6 px and -0.4 px off, and 1.8 px off (beyond max_shift)
+    uv = np.stack([true + [0.6, 0.0], true + [-0.4, 0.0], true + [1.8, 0.0]])
+    out = wm.subpixel_edges(rec, wm.Detections(np.zeros(3, np.int64), uv), log_eps=8.0, max_shift=1.5)
+    # distance of the moved endpoints to the true edge line: the peaks of single samples are off by
+    # up to ~0.15 px (8-bit rounding, cubic-spline sampling), 20 samples average that down: 0.1 px
+    u = (true[1] - true[0]) / np.linalg.norm(true[1] - true[0])
+    dist = (out.uv[:2] - true[0]) @ np.array([-u[1], u[0]])
+    np.testing.assert_allclose(dist, 0.0, atol=0.1)
+    np.testing.assert_allclose((out.uv[:2] - uv[:2]) @ u, 0.0, atol=1e-9)  # moved along the normal
+    np.testing.assert_array_equal(out.uv[2], uv[2])  # too far: left as it was
+    np.testing.assert_array_equal(out.frame, 0)
 
 
 def test_log_image_range() -> None:
@@ -362,22 +425,26 @@ def test_committed_map_held_out_target(committed_validation) -> None:  # noqa: A
     # segment per edge, checked by the synthetic merge test)
     assert v["held_out_n"] > 200
     assert v["held_out_median_px"] <= wm.TARGETS["held_out_median_px"]
+    # one segment per edge on the real map too: no two segments look like copies of one edge
+    assert wm.duplicate_pairs(wmap).shape == (0, 2)
 
 
-def test_committed_map_events_regression(committed_validation) -> None:  # noqa: ANN001
+def test_committed_map_events_within_2px_target(committed_validation) -> None:  # noqa: ANN001
     _, v = committed_validation
-    # measured 0.569 px and 91.5 %: regression bounds (the issue's targets are in the xfail below)
+    # the issue's target on all 9,058 real events of the first 0.5 s (measured 93.2 %)
     assert v["n_events"] == 9058
-    assert v["events_median_px"] <= 0.60
-    assert v["events_within_2px"] >= 0.90
+    assert v["events_within_2px"] >= wm.TARGETS["events_within_2px"]
+    # regression bound on the median (measured 0.562 px; the target is in the xfail below)
+    assert v["events_median_px"] <= 0.59
 
 
-@pytest.mark.xfail(reason="issue 5 targets for the real events (median <= 0.45 px, >= 92 % within 2 px) "
-                          "are not reached: 0.57 px / 91.5 % (see the wallmap report)", strict=False)
-def test_committed_map_event_targets(committed_validation) -> None:  # noqa: ANN001
+@pytest.mark.xfail(reason="issue 5 target for the real events' median (<= 0.45 px) is not reached: "
+                          "0.562 px; even lines fitted to these very events (circular) only reach "
+                          "0.500 px at the plain interpolated ground truth, whose jitter in the "
+                          "first 0.5 s sets the floor (benchmarks/wallmap_validation.py)", strict=False)
+def test_committed_map_event_median_target(committed_validation) -> None:  # noqa: ANN001
     _, v = committed_validation
     assert v["events_median_px"] <= wm.TARGETS["events_median_px"]
-    assert v["events_within_2px"] >= wm.TARGETS["events_within_2px"]
 
 
 def test_realdata_figures(rec, committed_validation) -> None:  # noqa: ANN001
