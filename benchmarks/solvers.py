@@ -66,13 +66,22 @@ def speed_table(seed: int = 0) -> None:
 def _trial(i: int, seed: int) -> list[float]:
     """One reference-protocol trial: errors of every method (same scene for both normal fits)."""
     out: list[float] = []
-    for fit in ("reference", "svd"):
-        sc = reference_scene(np.random.default_rng([seed, i]), normal_fit=fit, **REF)
-        w0 = sc.obs.window(0)
-        p = solvers.abs_lin(sc.lines, w0, refine=False)[0]
-        v = solvers.vel_lin(sc.lines, sc.obs, sc.pose)[0]
-        out += [rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
-                velocity_error_pct(sc.velocity.omega, v.omega), velocity_error_pct(sc.velocity.v, v.v)]
+    # (a) the reference's configuration: unnormalised lines, polynomial normal fit, methods as is
+    sc = reference_scene(np.random.default_rng([seed, i]), normal_fit="reference", plucker="reference", **REF)
+    w0 = sc.obs.window(0)
+    p = solvers.abs_lin(sc.lines, w0, refine=False, normalize=False)[0]
+    v = solvers.vel_lin(sc.lines, sc.obs, sc.pose)[0]
+    o = solvers.vel_opt(sc.lines, sc.obs, sc.pose, residual="algebraic")[0]
+    out += [rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
+            velocity_error_pct(sc.velocity.omega, v.omega), velocity_error_pct(sc.velocity.v, v.v),
+            velocity_error_pct(sc.velocity.omega, o.omega), velocity_error_pct(sc.velocity.v, o.v)]
+    # defaults: unit lines, SVD normals (same random draws)
+    sc = reference_scene(np.random.default_rng([seed, i]), **REF)
+    w0 = sc.obs.window(0)
+    p = solvers.abs_lin(sc.lines, w0, refine=False)[0]
+    v = solvers.vel_lin(sc.lines, sc.obs, sc.pose)[0]
+    out += [rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
+            velocity_error_pct(sc.velocity.omega, v.omega), velocity_error_pct(sc.velocity.v, v.v)]
     q = solvers.abs_lin(sc.lines, w0)[0]
     f = solvers.refine_pose(sc.lines, w0, sc.pose, orth_weight=0.0)  # the floor: LSQ from the truth
     o = solvers.vel_opt(sc.lines, sc.obs, sc.pose)[0]
@@ -88,14 +97,15 @@ def _trial(i: int, seed: int) -> list[float]:
 def accuracy_table(trials: int, seed: int = 1) -> None:
     med = np.median(np.array([_trial(i, seed) for i in range(trials)]), axis=0)
     rows = [
-        ("abs_lin, reference fit, no refine (a)", med[0], med[1], "deg/%", "0.45 / 2.2 (reference)"),
-        ("abs_lin, svd fit, no refine", med[4], med[5], "deg/%", ""),
-        ("abs_lin, refined (default) (b, c)", med[8], med[9], "deg/%", "<= 0.055 / 0.27; PoseLib 0.061 / 0.31"),
-        ("  floor: LSQ of every event from truth", med[10], med[11], "deg/%", "0.049 / 0.24 (other trials)"),
-        ("vel_lin, reference fit (a)", med[2], med[3], "%/%", "5.3 / 1.07 (reference)"),
-        ("vel_lin, svd fit (default)", med[6], med[7], "%/%", ""),
-        ("vel_opt (default) (b)", med[12], med[13], "%/%", "< 2.2 / 0.49 (reference)"),
-        ("  floor: vel_opt from the truth", med[14], med[15], "%/%", "1.92 / 0.40 (other trials)"),
+        ("(a) abs_lin, reference configuration", med[0], med[1], "deg/%", "0.45 / 2.2 (reference)"),
+        ("(a) vel_lin, reference configuration", med[2], med[3], "%/%", "5.3 / 1.07 (reference)"),
+        ("(a) vel_opt algebraic, reference config.", med[4], med[5], "%/%", "2.2 / 0.49 (reference)"),
+        ("abs_lin, no refine (normalized frame)", med[6], med[7], "deg/%", ""),
+        ("vel_lin (default)", med[8], med[9], "%/%", ""),
+        ("(b, c) abs_lin, refined (default)", med[10], med[11], "deg/%", "<= 0.055 / 0.27; PoseLib 0.061 / 0.31"),
+        ("  floor: LSQ of every event from truth", med[12], med[13], "deg/%", "0.049 / 0.24 (other trials)"),
+        ("(b) vel_opt (default)", med[14], med[15], "%/%", "< 2.2 / 0.49 (reference)"),
+        ("  floor: vel_opt from the truth", med[16], med[17], "%/%", "1.92 / 0.40 (other trials)"),
     ]
     print(f"\nAccuracy on the reference protocol: medians over {trials} trials (the reference's metrics;")
     print("rotation: largest column angle, t: |t - t^|/|t|, velocities: |x - x^|/(|x| + |x^|)).")

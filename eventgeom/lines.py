@@ -32,13 +32,20 @@ class Lines3D:
     Attributes
     ----------
     d : ndarray, shape (L, 3)
-        Unit directions (normalised on construction; zero directions raise).
+        Directions, normalised to unit length on construction unless ``unit=False`` (zero
+        directions raise).
     m : ndarray, shape (L, 3)
-        Moments ``m = p x d``; must satisfy ``d . m = 0`` (checked to 1e-9 relative).
+        Moments ``m = p x d`` (scaled with ``d``); must satisfy ``d . m = 0`` (checked).
+    unit : bool
+        ``True`` (default): unit directions. ``False`` keeps the given scale, e.g. the reference
+        implementation's ``d = Q - P``, ``m = P x Q``: the same lines, but every constraint row of a
+        line is then weighted by its segment length (all constraints are homogeneous in ``(d, m)``,
+        so noise-free solutions are unchanged).
     """
 
     d: Array
     m: Array
+    unit: bool = True
 
     def __post_init__(self) -> None:
         d = as_array(self.d, "d", (None, 3))
@@ -48,16 +55,20 @@ class Lines3D:
         nd = np.linalg.norm(d, axis=1)
         if np.any(nd == 0):
             raise DegenerateError(f"d: {int(np.sum(nd == 0))} line(s) have a zero direction")
-        d, m = d / nd[:, None], m / nd[:, None]
-        scale = np.maximum(np.linalg.norm(m, axis=1), 1.0)
+        if self.unit:
+            d, m = d / nd[:, None], m / nd[:, None]
+            nd = np.ones_like(nd)
+        scale = nd * np.maximum(np.linalg.norm(m, axis=1), nd)
         if np.any(np.abs(np.sum(d * m, axis=1)) > 1e-9 * scale):
             raise ValueError("d and m violate the Plücker constraint d . m = 0")
         object.__setattr__(self, "d", d)
         object.__setattr__(self, "m", m)
 
     @classmethod
-    def from_endpoints(cls, P: Any, Q: Any) -> Lines3D:
+    def from_endpoints(cls, P: Any, Q: Any, unit: bool = True) -> Lines3D:
         """Lines through ``P[i]`` and ``Q[i]``, shapes (L, 3); ``d = (Q - P)/|Q - P|``, ``m = P x d``.
+
+        With ``unit=False``: the reference's unnormalised ``d = Q - P``, ``m = P x Q``.
 
         Raises
         ------
@@ -74,6 +85,8 @@ class Lines3D:
         bad = np.flatnonzero(n <= tol)
         if bad.size:
             raise DegenerateError(f"zero-length segment(s) at index {bad.tolist()}: P == Q")
+        if not unit:
+            return cls(D, np.cross(P, Q), unit=False)
         d = D / n[:, None]
         return cls(d, np.cross(P, d))
 
@@ -82,16 +95,25 @@ class Lines3D:
 
     def subset(self, idx: Any) -> Lines3D:
         """The lines ``idx`` (indices or boolean mask)."""
-        return Lines3D(self.d[idx], self.m[idx])
+        return Lines3D(self.d[idx], self.m[idx], self.unit)
 
     def closest_points(self) -> Array:
-        """Point of each line closest to the origin, ``d x m``, shape (L, 3)."""
-        return np.cross(self.d, self.m)
+        """Point of each line closest to the origin, ``d x m / |d|^2``, shape (L, 3)."""
+        return np.cross(self.d, self.m) / np.sum(self.d * self.d, axis=1, keepdims=True)
+
+    def translated(self, c: Any) -> Lines3D:
+        """The same lines in a frame whose origin is at ``c`` (points ``p -> p - c``): ``m - c x d``."""
+        c = np.asarray(c, float)
+        return Lines3D(self.d, self.m - np.cross(c, self.d), self.unit)
+
+    def scaled(self, k: float) -> Lines3D:
+        """The same lines with all lengths multiplied by ``k`` (points ``p -> k p``): ``m -> k m``."""
+        return Lines3D(self.d, float(k) * self.m, self.unit)
 
     def transform(self, pose: Pose) -> Lines3D:
         """Lines in the frame ``pose`` maps to: ``d' = R d``, ``m' = R m + [t]x R d``."""
         d_c = self.d @ pose.R.T
-        return Lines3D(d_c, self.m @ pose.R.T + np.cross(pose.t, d_c))
+        return Lines3D(d_c, self.m @ pose.R.T + np.cross(pose.t, d_c), self.unit)
 
     def image_lines(self, pose: Pose) -> Array:
         """Unnormalised image lines ``m_c`` (normalised coordinates), shape (L, 3)."""

@@ -108,7 +108,7 @@ def _project_noisy(rng: np.random.Generator, cam: PinholeCamera, X_c: Array, pix
 
 def reference_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int = 10, n_events: int = 2,
                     max_time: float = 0.01, pixel_noise: float = 0.0, time_noise: float = 0.0,
-                    normal_fit: str = "svd") -> Scene:
+                    normal_fit: str = "svd", plucker: str = "unit") -> Scene:
     """The reference generator's scene (protocol in the module docstring).
 
     Parameters
@@ -128,6 +128,11 @@ def reference_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int =
         Standard deviation of the Gaussian noise on each window's stored time (seconds).
     normal_fit : {"svd", "reference"}
         Event-plane fit; ``"reference"`` reproduces the reference's polynomial fit and its failures.
+    plucker : {"unit", "reference"}
+        ``"unit"``: unit directions. ``"reference"``: the reference's unnormalised ``d = Q - P``,
+        ``m = P x Q`` (same lines; each line's constraint rows weighted by its segment length,
+        which changes noisy results of the linear and polynomial solvers — see
+        ``notes/fidelity.md``).
 
     Returns
     -------
@@ -144,13 +149,17 @@ def reference_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int =
     cam = reference_camera()
     pose, vel, seg = _random_state(rng, cam, n_lines)
     times = np.concatenate([[0.0], np.sort(rng.uniform(0.0, max_time, n_samples - 1))])
+    if plucker not in ("unit", "reference"):
+        raise ValueError(f"plucker must be 'unit' or 'reference', found {plucker!r}")
     return scene_from_segments(rng, seg, pose, vel, times, n_events=n_events, pixel_noise=pixel_noise,
-                               time_noise=time_noise, normal_fit=normal_fit, camera=cam)
+                               time_noise=time_noise, normal_fit=normal_fit, camera=cam,
+                               unit_lines=plucker == "unit")
 
 
 def scene_from_segments(rng: np.random.Generator, segments: Any, pose: Pose, velocity: Velocity, times: Any,
                         n_events: int = 2, pixel_noise: float = 0.0, time_noise: float = 0.0,
-                        normal_fit: str = "svd", camera: PinholeCamera | None = None) -> Scene:
+                        normal_fit: str = "svd", camera: PinholeCamera | None = None,
+                        unit_lines: bool = True) -> Scene:
     """Observe given world segments with the reference protocol's event model.
 
     Parameters
@@ -163,6 +172,8 @@ def scene_from_segments(rng: np.random.Generator, segments: Any, pose: Pose, vel
         True window times (seconds from ``t0``).
     n_events, pixel_noise, time_noise, normal_fit, camera
         As in :func:`reference_scene` (default camera: :func:`reference_camera`).
+    unit_lines : bool
+        Unit Plücker directions (default) or the reference's ``d = Q - P``, ``m = P x Q``.
 
     Returns
     -------
@@ -172,7 +183,7 @@ def scene_from_segments(rng: np.random.Generator, segments: Any, pose: Pose, vel
     seg = as_array(segments, "segments", (None, 2, 3))
     times = as_array(times, "times", (None,))
     n_lines, n_samples = seg.shape[0], times.shape[0]
-    lines = Lines3D.from_endpoints(seg[:, 0], seg[:, 1])
+    lines = Lines3D.from_endpoints(seg[:, 0], seg[:, 1], unit=unit_lines)
     R_k, t_k = pose.at_times(times, velocity)  # (W, 3, 3), (W, 3)
     P, Q = seg[:, 0], seg[:, 1]
     u = rng.uniform(0.0, 1.0, (n_samples, n_lines, n_events))

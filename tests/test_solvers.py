@@ -212,3 +212,19 @@ def test_solve_info_reports_conditioning():
     assert len(vs) == 1 and np.isfinite(vinfo.condition)
     vs, oinfo = vel_opt(sc.lines, sc.obs, sc.pose, return_info=True)
     assert oinfo.costs[0] <= vinfo.costs[0] * 10 and np.isfinite(oinfo.condition)
+
+
+def test_linear_pose_is_frame_invariant_only_when_normalized():
+    """abs_lin's conditioning frame makes even the unrefined linear estimate frame invariant."""
+    rng = np.random.default_rng(15)
+    sc = reference_scene(rng, n_lines=12, n_samples=1, n_events=8, pixel_noise=1.0)
+    G = Pose(so3_exp(rng.normal(size=3)), rng.normal(size=3) * 20)
+    seg2 = G.transform(sc.segments.reshape(-1, 3)).reshape(-1, 2, 3)
+    lines2 = Lines3D.from_endpoints(seg2[:, 0], seg2[:, 1])
+    p1 = abs_lin(sc.lines, sc.obs, refine=False)[0]
+    p2 = abs_lin(lines2, sc.obs, refine=False)[0].compose(G)
+    np.testing.assert_allclose(p2.R, p1.R, atol=1e-9)
+    np.testing.assert_allclose(p2.t, p1.t, atol=1e-8)
+    q1 = abs_lin(sc.lines, sc.obs, refine=False, normalize=False)[0]
+    q2 = abs_lin(lines2, sc.obs, refine=False, normalize=False)[0].compose(G)
+    assert rotation_error_deg(q1.R, q2.R) > 1e-3  # the reference's method depends on the world frame

@@ -33,7 +33,7 @@ __all__ = ["vel_opt"]
 
 
 def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None = None,
-            return_info: bool = False, max_nfev: int = 100) -> Any:
+            return_info: bool = False, max_nfev: int = 100, residual: str = "distance") -> Any:
     """Refine (omega, v) on every event's point-to-line distance at its own timestamp.
 
     Parameters
@@ -47,6 +47,10 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
         Start; default :func:`vel_lin`.
     return_info : bool
         Also return a :class:`~eventgeom.solvers.SolveInfo` (condition of the final Jacobian).
+    residual : {"distance", "algebraic"}
+        ``"distance"`` (default): each event's point-to-line distance, the maximum-likelihood
+        residual under pixel noise. ``"algebraic"``: ``h . l`` as the reference does (its lines
+        unnormalised, so each line weighs by its scale); less accurate, kept for fidelity.
 
     Returns
     -------
@@ -59,6 +63,9 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
         Below the minimal data (module docstring).
     """
     check_velocity_problem(lines, obs, pose, "vel_opt")
+    if residual not in ("distance", "algebraic"):
+        raise ValueError(f"vel_opt: residual must be 'distance' or 'algebraic', found {residual!r}")
+    geometric = residual == "distance"
     if init is None:
         init = vel_lin(lines, obs, pose)[0]
     elif not isinstance(init, Velocity):
@@ -89,12 +96,15 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
 
     def fun(x: np.ndarray) -> np.ndarray:
         _, _, _, _, _, s, hl, _ = lines_at(x)
-        return hl / s
+        return hl / s if geometric else hl
 
     def jac(x: np.ndarray) -> np.ndarray:
         l, Qa, Qm, phi, s2, s, hl, c = lines_at(x)
-        g = h / s[:, None]
-        g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
+        if geometric:  # g = d r / d l
+            g = h / s[:, None]
+            g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
+        else:
+            g = h
         # g' dl/domega = -g' ([Qm]x + tau [v]x [Qa]x) Jl tau
         #   g' [Qm]x u = (g x Qm) . u ;  g' [v]x [Qa]x u = ((g x v) x Qa) . u
         row = cross3(g, Qm) + tau[:, None] * cross3(cross3(g, x[3:][None, :]), Qa)
