@@ -257,6 +257,14 @@ class Pose:
         object.__setattr__(self, "t", t)
 
     @classmethod
+    def _unchecked(cls, R: Array, t: Array) -> Pose:
+        """Internal fast path for solver outputs already known to be valid (no checks, no copies)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "R", R)
+        object.__setattr__(obj, "t", t)
+        return obj
+
+    @classmethod
     def identity(cls) -> Pose:
         return cls(np.eye(3), np.zeros(3))
 

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from ._checks import as_array
 from .errors import DegenerateError
+from .geometry import cross3
 
 if TYPE_CHECKING:
     from .geometry import Pose
@@ -65,6 +66,15 @@ class Lines3D:
         object.__setattr__(self, "m", m)
 
     @classmethod
+    def _unchecked(cls, d: Array, m: Array, unit: bool = True) -> Lines3D:
+        """Internal fast path: build from float arrays already known to be valid (no checks)."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "d", d)
+        object.__setattr__(obj, "m", m)
+        object.__setattr__(obj, "unit", unit)
+        return obj
+
+    @classmethod
     def from_endpoints(cls, P: Any, Q: Any, unit: bool = True) -> Lines3D:
         """Lines through ``P[i]`` and ``Q[i]``, shapes (L, 3); ``d = (Q - P)/|Q - P|``, ``m = P x d``.
 
@@ -99,16 +109,16 @@ class Lines3D:
 
     def closest_points(self) -> Array:
         """Point of each line closest to the origin, ``d x m / |d|^2``, shape (L, 3)."""
-        return np.cross(self.d, self.m) / np.sum(self.d * self.d, axis=1, keepdims=True)
+        return cross3(self.d, self.m) / np.sum(self.d * self.d, axis=1, keepdims=True)
 
     def translated(self, c: Any) -> Lines3D:
         """The same lines in a frame whose origin is at ``c`` (points ``p -> p - c``): ``m - c x d``."""
         c = np.asarray(c, float)
-        return Lines3D(self.d, self.m - np.cross(c, self.d), self.unit)
+        return Lines3D._unchecked(self.d, self.m - cross3(c[None, :], self.d), self.unit)
 
     def scaled(self, k: float) -> Lines3D:
         """The same lines with all lengths multiplied by ``k`` (points ``p -> k p``): ``m -> k m``."""
-        return Lines3D(self.d, float(k) * self.m, self.unit)
+        return Lines3D._unchecked(self.d, float(k) * self.m, self.unit)
 
     def transform(self, pose: Pose) -> Lines3D:
         """Lines in the frame ``pose`` maps to: ``d' = R d``, ``m' = R m + [t]x R d``."""

@@ -134,18 +134,19 @@ def translations_lsq(lines: Lines3D, obs: Observations, Rs: Any) -> Array:
     """
     Rs = np.asarray(Rs, float)
     es, h = obs.event_slice, obs.event_bearing
-    sl = obs.slice_line[es]
-    a = np.einsum("kij,ej->kei", Rs, lines.d[sl])
-    b = np.einsum("kij,ej->kei", Rs, lines.m[sl])
+    RT = np.swapaxes(Rs, 1, 2)
+    a = (lines.d[obs.slice_line] @ RT)[:, es]  # (K, E, 3)
+    b = (lines.m[obs.slice_line] @ RT)[:, es]
     A = cross3(a, h[None])
-    y = -np.einsum("ei,kei->ke", h, b)
-    G = np.einsum("kei,kej->kij", A, A)
+    y = -np.sum(h[None] * b, axis=-1)  # (K, E)
+    AT = np.swapaxes(A, 1, 2)
+    G = AT @ A
     ev = np.linalg.eigvalsh(G)
     ok = ev[:, 0] > 1e-20 * np.maximum(ev[:, 2], 1e-300)
     G[~ok] = np.eye(3)
-    t = np.linalg.solve(G, np.einsum("kei,ke->ki", A, y)[..., None])[..., 0]
-    r = y - np.einsum("kei,ki->ke", A, t)
-    t = t + np.linalg.solve(G, np.einsum("kei,ke->ki", A, r)[..., None])[..., 0]
+    t = np.linalg.solve(G, AT @ y[..., None])[..., 0]
+    r = y - (A @ t[..., None])[..., 0]
+    t = t + np.linalg.solve(G, AT @ r[..., None])[..., 0]  # one step of iterative refinement
     t[~ok] = np.nan
     return t
 
@@ -153,13 +154,13 @@ def translations_lsq(lines: Lines3D, obs: Observations, Rs: Any) -> Array:
 def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight: float = ORTH_WEIGHT) -> Array:
     """Batched pose cost of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) -> (K,) (NaN -> inf)."""
     Rs, ts = np.asarray(Rs, float), np.asarray(ts, float)
-    d = lines.d[obs.slice_line]
-    a = np.einsum("kij,sj->ksi", Rs, d)
-    l = np.einsum("kij,sj->ksi", Rs, lines.m[obs.slice_line]) + cross3(ts[:, None, :], a)
+    RT = np.swapaxes(Rs, 1, 2)
+    a = lines.d[obs.slice_line] @ RT  # (K, S, 3)
+    l = lines.m[obs.slice_line] @ RT + cross3(ts[:, None, :], a)
     le = l[:, obs.event_slice]
-    dist = np.einsum("ei,kei->ke", obs.event_bearing, le) / np.hypot(le[..., 0], le[..., 1])
-    orth = np.einsum("si,ksi->ks", obs.slice_normal, a)
-    c = np.einsum("ke,ke->k", dist, dist) + orth_weight**2 * np.einsum("ks,ks->k", orth, orth)
+    dist = np.sum(obs.event_bearing[None] * le, axis=-1) / np.hypot(le[..., 0], le[..., 1])
+    orth = np.sum(obs.slice_normal[None] * a, axis=-1)
+    c = np.sum(dist * dist, axis=-1) + orth_weight**2 * np.sum(orth * orth, axis=-1)
     return np.where(np.isfinite(c), c, np.inf)
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..constraints import collinearity_rows, orthogonality_rows
 from ..errors import DegenerateError
-from ..geometry import Pose
+from ..geometry import Pose, cross3
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import ORTH_WEIGHT, SolveInfo, check_problem, pose_costs, refine_pose, translations_lsq
@@ -63,8 +63,11 @@ def _conditioning_frame(lines: Lines3D, obs: Observations) -> tuple[np.ndarray, 
     d = lines.d[idx] / np.linalg.norm(lines.d[idx], axis=1, keepdims=True)
     p = lines.closest_points()[idx]
     P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
-    c = np.linalg.lstsq(P.sum(0), np.einsum("lij,lj->i", P, p), rcond=1e-12)[0]
-    dist = np.linalg.norm(np.cross(p - c, d), axis=1)
+    A, b = P.sum(0), np.einsum("lij,lj->i", P, p)
+    lam, V = np.linalg.eigh(A)  # pseudo-inverse: parallel lines leave the common direction free
+    inv = np.where(lam > 1e-12 * lam[-1], 1.0 / np.where(lam > 0, lam, 1.0), 0.0)
+    c = V @ (inv * (V.T @ b))
+    dist = np.linalg.norm(cross3(p - c, d), axis=1)
     rms = float(np.sqrt(np.mean(dist**2)))
     if rms <= 1e-9 * (1.0 + float(np.linalg.norm(c))):
         raise DegenerateError("abs_lin: all lines pass through one point: the pose is not determined")
@@ -128,7 +131,7 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
         raise DegenerateError("abs_lin: the collinearity rows do not determine the translation "
                               "(lines concurrent with the camera centre?)")
     order = np.argsort(costs, kind="stable")
-    poses = [Pose(Rs[k], ts[k]) for k in order if np.isfinite(costs[k])]
+    poses = [Pose._unchecked(Rs[k], ts[k]) for k in order if np.isfinite(costs[k])]
     costs = costs[order][np.isfinite(costs[order])]
     if refine:
         best = refine_pose(lines, obs, poses[0], orth_weight)
