@@ -1,0 +1,149 @@
+"""Scenes that approach a degenerate line configuration, for the degeneracy study.
+
+Three configurations make the absolute pose from lines ill-posed:
+
+``parallel``
+    All lines share one direction: the rotation about that direction is unobservable from the
+    orthogonality constraint and the translation along it from collinearity. Line ``i`` has
+    direction ``normalize(d0 + eps * g_i)``, ``g_i ~ N(0, I)`` (``eps`` is roughly an angle in
+    radians).
+``concurrent``
+    All lines pass through one point ``P``: every image line passes through the image of ``P``
+    and moving the camera along the ray through ``P`` (scaling ``R P + t``) leaves every event
+    plane unchanged — a one-parameter family of translations. Line ``i`` passes through
+    ``P + eps * g_i`` (metres; scene depth 5-10 m).
+``coplanar``
+    All lines lie in one plane through the camera centre: all image lines coincide at ``t0``
+    (one event plane for every line). Endpoints are offset from that plane by ``eps * g``
+    (metres).
+
+``eps = 0`` is exactly degenerate; ``eps = 1`` is about as generic as the reference's scenes.
+Everything else follows the reference protocol of :func:`eventgeom.simulate.reference_scene`
+(same camera, pose and velocity distributions, window times, events uniform on the segments,
+pixel and time noise), so the study isolates the geometry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..eventplanes import fit_normals
+from ..geometry import Pose, Velocity, rot_zyx
+from ..lines import Lines3D
+from ..observations import Observations
+
+__all__ = ["KINDS", "degenerate_segments", "scene_from_segments", "degenerate_scene"]
+
+Array = NDArray[np.float64]
+
+KINDS = ("parallel", "concurrent", "coplanar")
+
+
+def _unit(x: Array) -> Array:
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def degenerate_segments(rng: np.random.Generator, kind: str, eps: float, n_lines: int) -> Array:
+    """Segment endpoints in the camera frame at ``t0`` (``(n_lines, 2, 3)``, metres).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    kind : {"parallel", "concurrent", "coplanar"}
+    eps : float
+        Distance from the degenerate configuration (>= 0), see the module docstring.
+    n_lines : int
+
+    Raises
+    ------
+    ValueError
+        On an unknown ``kind``, ``eps < 0`` or ``n_lines < 1``.
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, found {kind!r}")
+    if not np.isfinite(eps) or eps < 0:
+        raise ValueError(f"eps must be finite and >= 0, found {eps!r}")
+    if int(n_lines) != n_lines or n_lines < 1:
+        raise ValueError(f"n_lines must be an integer >= 1, found {n_lines!r}")
+    L = int(n_lines)
+    K_inv = np.array([[1 / 800, 0, -320 / 800], [0, 1 / 800, -240 / 800], [0, 0, 1]])
+
+    def backproject(px: Array, depth: Array) -> Array:
+        h = np.concatenate([px, np.ones(px.shape[:-1] + (1,))], axis=-1) @ K_inv.T
+        return h * depth[..., None]
+
+    half = rng.uniform(0.75, 2.0, (L, 2)) * [[-1.0, 1.0]]           # extent along the line (m)
+    if kind == "parallel":
+        c = backproject(rng.uniform(0, 1, (L, 2)) * [640, 480], rng.uniform(5, 10, L))
+        d0 = _unit(rng.normal(size=3))
+        d = _unit(d0 + eps * rng.normal(size=(L, 3)))
+        return c[:, None, :] + half[..., None] * d[:, None, :]
+    if kind == "concurrent":
+        P = backproject(rng.uniform(0.3, 0.7, 2) * [640, 480], rng.uniform(6, 9, 1))
+        c = P + eps * rng.normal(size=(L, 3))
+        d = _unit(rng.normal(size=(L, 3)))
+        d[:, 2] *= 0.3                                                # keep depth > 0 along the segment
+        d = _unit(d)
+        return c[:, None, :] + half[..., None] * d[:, None, :]
+    # coplanar: a plane through the camera centre spanned by the optical axis and an image direction
+    a = rng.uniform(0, np.pi)
+    u = np.array([np.cos(a), np.sin(a), 0.0])
+    nrm = np.cross(u, [0.0, 0.0, 1.0])
+    pts = (rng.uniform(-0.3, 0.3, (L, 2, 1)) * u + np.array([0, 0, 1.0])) * rng.uniform(5, 10, (L, 2, 1))
+    return pts + eps * rng.normal(size=(L, 2, 1)) * nrm
+
+
+def scene_from_segments(rng: np.random.Generator, seg_c: Array, n_samples: int = 10, n_events: int = 15,
+                        max_time: float = 0.1, pixel_noise: float = 1.0, time_noise: float = 1e-3,
+                        normal_fit: str = "svd") -> object:
+    """A reference-protocol scene around given camera-frame segments (see the module docstring).
+
+    Returns
+    -------
+    eventgeom.simulate.Scene
+    """
+    from ..simulate import Scene, reference_camera
+
+    seg_c = np.asarray(seg_c, float)
+    if seg_c.ndim != 3 or seg_c.shape[1:] != (2, 3):
+        raise ValueError(f"seg_c must have shape (L, 2, 3), found {seg_c.shape}")
+    cam = reference_camera()
+    L = seg_c.shape[0]
+    R0 = rot_zyx(*rng.uniform(-1.0, 1.0, 3))
+    t0 = 2.5 * rng.uniform(0.0, 1.0, 3)
+    vel = Velocity(rng.uniform(-0.125, 0.125, 3), rng.uniform(-5.0, 5.0, 3))
+    pose = Pose(R0, t0)
+    seg = (seg_c - t0) @ R0                                           # world frame: R0' (X_c - t0)
+    times = np.concatenate([[0.0], np.sort(rng.uniform(0.0, max_time, n_samples - 1))])
+    R_k, t_k = pose.at_times(times, vel)
+    P, Q = seg[:, 0], seg[:, 1]
+    u = rng.uniform(0.0, 1.0, (n_samples, L, n_events))
+    X_w = P[None, :, None, :] + u[..., None] * (Q - P)[None, :, None, :]
+    X_c = np.einsum("kij,klnj->klni", R_k, X_w) + t_k[:, None, None, :]
+    uv = cam.project(X_c, distort=False)
+    if pixel_noise > 0:
+        uv = uv + rng.normal(0.0, pixel_noise, uv.shape)
+    h = cam.pixels_to_bearings(uv, undistort=False).reshape(-1, 3)
+    stored = times + (rng.normal(0.0, time_noise, n_samples) if time_noise > 0 else 0.0)
+    S = n_samples * L
+    slice_line = np.tile(np.arange(L), n_samples)
+    slice_window = np.repeat(np.arange(n_samples), L)
+    event_slice = np.repeat(np.arange(S), n_events)
+    normals = fit_normals(h, event_slice, S, method=normal_fit)
+    obs = Observations(slice_line, stored[slice_window], normals, slice_window, event_slice, h,
+                       stored[slice_window][event_slice])
+    return Scene(cam, Lines3D.from_endpoints(P, Q), seg, obs, pose, vel, times)
+
+
+def degenerate_scene(rng: np.random.Generator, kind: str = "parallel", eps: float = 0.1, n_lines: int = 10,
+                     n_samples: int = 10, n_events: int = 15, max_time: float = 0.1, pixel_noise: float = 1.0,
+                     time_noise: float = 1e-3, normal_fit: str = "svd") -> object:
+    """A scene ``eps`` away from the degenerate configuration ``kind`` (see the module docstring).
+
+    Returns
+    -------
+    eventgeom.simulate.Scene
+    """
+    seg_c = degenerate_segments(rng, kind, eps, n_lines)
+    return scene_from_segments(rng, seg_c, n_samples, n_events, max_time, pixel_noise, time_noise, normal_fit)
