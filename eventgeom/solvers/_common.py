@@ -25,7 +25,7 @@ from ..lines import Lines3D
 from ..observations import Observations
 
 __all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", "pose_cost", "pose_costs",
-           "pose_residuals", "refine_pose", "rank_poses", "ORTH_WEIGHT"]
+           "pose_residuals", "pose_condition", "refine_pose", "rank_poses", "ORTH_WEIGHT"]
 
 Array = NDArray[np.float64]
 
@@ -186,6 +186,31 @@ def rank_poses(lines: Lines3D, obs: Observations, poses: list[Pose],
     costs = np.array([pose_cost(lines, obs, p, orth_weight) for p in poses])
     order = np.argsort(costs, kind="stable")
     return [poses[i] for i in order], costs[order]
+
+
+def pose_condition(lines: Lines3D, obs: Observations, pose: Pose) -> float:
+    """Sensitivity of the pose to the events: condition number of the distance Jacobian.
+
+    Columns: rotation (radians, left perturbation) and translation divided by the depth of the
+    lines' centroid (so both are dimensionless); rows: every event's point-to-line distance. A
+    large value means some pose direction is barely constrained (parallel or concurrent lines,
+    lines coplanar with the camera centre): distrust the result. ``inf`` when singular.
+    """
+    sl, es, h = obs.slice_line, obs.event_slice, obs.event_bearing
+    a = lines.d[sl][es] @ pose.R.T
+    b = lines.m[sl][es] @ pose.R.T
+    l = b + cross3(pose.t[None, :], a)
+    s2 = l[:, 0] ** 2 + l[:, 1] ** 2
+    s = np.sqrt(s2)
+    g = h / s[:, None]
+    g[:, :2] -= (np.einsum("ei,ei->e", h, l) / (s2 * s))[:, None] * l[:, :2]
+    pts = pose.transform(lines.closest_points()[np.unique(sl)])
+    depth = max(float(np.linalg.norm(pts.mean(axis=0))), 1e-12)
+    J = np.empty((es.shape[0], 6))
+    J[:, :3] = -(cross3(g, b) + cross3(cross3(g, pose.t[None, :]), a))
+    J[:, 3:] = -cross3(g, a) * depth
+    sv = np.linalg.svd(J, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
 
 
 def refine_pose(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: float = ORTH_WEIGHT,

@@ -37,7 +37,7 @@ from ..errors import DegenerateError
 from ..geometry import Pose, cross3
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import ORTH_WEIGHT, SolveInfo, check_problem, pose_costs, refine_pose, translations_lsq
+from ._common import ORTH_WEIGHT, SolveInfo, check_problem, pose_condition, pose_costs, refine_pose, translations_lsq
 
 __all__ = ["abs_lin", "MIN_LINES"]
 
@@ -87,7 +87,9 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
     refine : bool
         Polish the best candidate by Levenberg-Marquardt (default True).
     return_info : bool
-        Also return a :class:`~eventgeom.solvers.SolveInfo`.
+        Also return a :class:`~eventgeom.solvers.SolveInfo`; its ``condition`` is
+        :func:`~eventgeom.solvers._common.pose_condition` of the best pose (the linear system's own
+        condition number is ``detail["null_space_condition"]``).
     orth_weight : float
         Weight of the orthogonality rows in the ranking cost and the polish.
     normalize : bool
@@ -140,5 +142,8 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
         order = np.argsort(costs, kind="stable")
         poses, costs = [poses[k] for k in order], costs[order]
     if return_info:
-        return poses, SolveInfo(costs, cond, 2, {"singular_values": sv})
+        # the reported condition is the pose's sensitivity to the events (meaningful in every
+        # degenerate configuration); the linear system's own conditioning is kept in ``detail``
+        pc = pose_condition(lines, obs, poses[0])
+        return poses, SolveInfo(costs, pc, 2, {"singular_values": sv, "null_space_condition": cond})
     return poses
