@@ -28,12 +28,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..eventplanes import fit_normals
 from ..geometry import Pose, Velocity, rot_zyx
-from ..lines import Lines3D
-from ..observations import Observations
 
-__all__ = ["KINDS", "degenerate_segments", "scene_from_segments", "degenerate_scene"]
+__all__ = ["KINDS", "degenerate_segments", "camera_segments_scene", "degenerate_scene"]
 
 Array = NDArray[np.float64]
 
@@ -94,46 +91,29 @@ def degenerate_segments(rng: np.random.Generator, kind: str, eps: float, n_lines
     return pts + eps * rng.normal(size=(L, 2, 1)) * nrm
 
 
-def scene_from_segments(rng: np.random.Generator, seg_c: Array, n_samples: int = 10, n_events: int = 15,
-                        max_time: float = 0.1, pixel_noise: float = 1.0, time_noise: float = 1e-3,
-                        normal_fit: str = "svd") -> object:
-    """A reference-protocol scene around given camera-frame segments (see the module docstring).
+def camera_segments_scene(rng: np.random.Generator, seg_c: Array, n_samples: int = 10, n_events: int = 15,
+                          max_time: float = 0.1, pixel_noise: float = 1.0, time_noise: float = 1e-3,
+                          normal_fit: str = "svd") -> object:
+    """A reference-protocol scene around given camera-frame segments (see the module docstring):
+    the reference's random pose and velocity, then :func:`eventgeom.simulate.scene_from_segments`.
 
     Returns
     -------
     eventgeom.simulate.Scene
     """
-    from ..simulate import Scene, reference_camera
+    from ..simulate import scene_from_segments
 
     seg_c = np.asarray(seg_c, float)
     if seg_c.ndim != 3 or seg_c.shape[1:] != (2, 3):
         raise ValueError(f"seg_c must have shape (L, 2, 3), found {seg_c.shape}")
-    cam = reference_camera()
-    L = seg_c.shape[0]
     R0 = rot_zyx(*rng.uniform(-1.0, 1.0, 3))
     t0 = 2.5 * rng.uniform(0.0, 1.0, 3)
     vel = Velocity(rng.uniform(-0.125, 0.125, 3), rng.uniform(-5.0, 5.0, 3))
     pose = Pose(R0, t0)
     seg = (seg_c - t0) @ R0                                           # world frame: R0' (X_c - t0)
     times = np.concatenate([[0.0], np.sort(rng.uniform(0.0, max_time, n_samples - 1))])
-    R_k, t_k = pose.at_times(times, vel)
-    P, Q = seg[:, 0], seg[:, 1]
-    u = rng.uniform(0.0, 1.0, (n_samples, L, n_events))
-    X_w = P[None, :, None, :] + u[..., None] * (Q - P)[None, :, None, :]
-    X_c = np.einsum("kij,klnj->klni", R_k, X_w) + t_k[:, None, None, :]
-    uv = cam.project(X_c, distort=False)
-    if pixel_noise > 0:
-        uv = uv + rng.normal(0.0, pixel_noise, uv.shape)
-    h = cam.pixels_to_bearings(uv, undistort=False).reshape(-1, 3)
-    stored = times + (rng.normal(0.0, time_noise, n_samples) if time_noise > 0 else 0.0)
-    S = n_samples * L
-    slice_line = np.tile(np.arange(L), n_samples)
-    slice_window = np.repeat(np.arange(n_samples), L)
-    event_slice = np.repeat(np.arange(S), n_events)
-    normals = fit_normals(h, event_slice, S, method=normal_fit)
-    obs = Observations(slice_line, stored[slice_window], normals, slice_window, event_slice, h,
-                       stored[slice_window][event_slice])
-    return Scene(cam, Lines3D.from_endpoints(P, Q), seg, obs, pose, vel, times)
+    return scene_from_segments(rng, seg, pose, vel, times, n_events=n_events, pixel_noise=pixel_noise,
+                               time_noise=time_noise, normal_fit=normal_fit)
 
 
 def degenerate_scene(rng: np.random.Generator, kind: str = "parallel", eps: float = 0.1, n_lines: int = 10,
@@ -146,4 +126,4 @@ def degenerate_scene(rng: np.random.Generator, kind: str = "parallel", eps: floa
     eventgeom.simulate.Scene
     """
     seg_c = degenerate_segments(rng, kind, eps, n_lines)
-    return scene_from_segments(rng, seg_c, n_samples, n_events, max_time, pixel_noise, time_noise, normal_fit)
+    return camera_segments_scene(rng, seg_c, n_samples, n_events, max_time, pixel_noise, time_noise, normal_fit)
