@@ -53,10 +53,12 @@ def run_demo(args: argparse.Namespace) -> int:
     from .metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
 
     rng = np.random.default_rng(args.seed)
-    make = simulate.reference_scene if args.scene == "reference" else simulate.async_scene
-    scene = make(rng, n_lines=args.lines, n_samples=args.samples, n_events=args.events,
-                 max_time=args.max_time, pixel_noise=args.pixel_noise, time_noise=args.time_noise,
-                 normal_fit=args.normal_fit)
+    kw = dict(n_lines=args.lines, n_samples=args.samples, n_events=args.events, max_time=args.max_time,
+              pixel_noise=args.pixel_noise, time_noise=args.time_noise, normal_fit=args.normal_fit)
+    if args.scene == "reference":
+        scene = simulate.reference_scene(rng, plucker=args.plucker, **kw)
+    else:
+        scene = simulate.async_scene(rng, **kw)
     gt, vel = scene.pose, scene.velocity
     w0 = scene.obs.window(0)
     print(f"eventgeom demo: {args.scene} scene, seed {args.seed}: {len(scene.lines)} lines, "
@@ -118,7 +120,10 @@ def _add_demo(sub: Any) -> None:
     p.add_argument("--max-time", type=float, default=0.01, help="time span (s)")
     p.add_argument("--pixel-noise", type=float, default=0.0, help="pixel noise std (px)")
     p.add_argument("--time-noise", type=float, default=0.0, help="time noise std (s)")
-    p.add_argument("--normal-fit", choices=["svd", "reference"], default="svd")
+    p.add_argument("--normal-fit", choices=["svd", "reference"], default="svd",
+                   help="event-plane fit: total least squares (svd) or the reference's polynomial fit")
+    p.add_argument("--plucker", choices=["unit", "reference"], default="unit",
+                   help="line coordinates: unit directions, or the reference's d = Q - P, m = P x Q")
     p.add_argument("--repeat", type=int, default=20, help="timing repetitions")
     p.set_defaults(func=run_demo)
 
