@@ -9,8 +9,10 @@ indices per instance); the time reported is per instance.
 
 Targets (issue 3, this machine): ``abs_pol`` <= 600 us single, <= 300 us per instance batched;
 ``abs_pol_minimal`` <= 100 us single, <= 30 us batched. The machine is shared: each entry is the
-median over ``--repeat`` timed calls (after a warm-up), and the whole table is the best of
-``--rounds`` rounds (the least disturbed one).
+median over ``--repeat`` timed calls (after a warm-up) of the wall time (``perf_counter``) and of
+the process CPU time (``process_time_ns``, less sensitive to other jobs preempting this one), and
+the whole table is the best of ``--rounds`` rounds (the least disturbed one). The targets are
+judged on the wall time.
 
 Usage::
 
@@ -59,24 +61,32 @@ def concat(problems: list[tuple[Lines3D, Observations]]) -> tuple[Lines3D, Obser
     return Lines3D(np.concatenate(d), np.concatenate(m)), obs, np.stack(rows)
 
 
-def median_us(f: Callable[[], object], repeat: int) -> float:
+def median_us(f: Callable[[], object], repeat: int) -> tuple[float, float]:
+    """Median wall and CPU time of ``f()`` in microseconds over ``repeat`` calls (after one warm-up)."""
     f()
     ts = np.empty(repeat)
+    cs = np.empty(repeat)
     for i in range(repeat):
+        c0 = time.process_time_ns()
         t0 = time.perf_counter()
         f()
         ts[i] = time.perf_counter() - t0
-    return float(np.median(ts) * 1e6)
+        cs[i] = time.process_time_ns() - c0
+    return float(np.median(ts) * 1e6), float(np.median(cs) * 1e-3)
 
 
-def measure(repeat: int, batch: int, seed: int) -> dict[str, float]:
+def per(x: tuple[float, float], n: int) -> tuple[float, float]:
+    return x[0] / n, x[1] / n
+
+
+def measure(repeat: int, batch: int, seed: int) -> dict[str, tuple[float, float]]:
     rng = np.random.default_rng(seed)
     probs = []
     for _ in range(max(batch, 8)):
         sc = reference_scene(rng, **PROTOCOL)
         probs.append((sc.lines, sc.obs.window(0)))
     mins = [(lines, obs.select([0, 1, 2])) for lines, obs in probs]
-    out: dict[str, float] = {}
+    out: dict[str, tuple[float, float]] = {}
     k = [0]
 
     def cyc(fun: Callable, items: list) -> Callable[[], object]:
@@ -98,18 +108,19 @@ def measure(repeat: int, batch: int, seed: int) -> dict[str, float]:
     out["  core abs_pol_minimal.solve (1 instance)"] = median_us(lambda: corem.solve(data3), repeat)
     nb = max(repeat // 20, 3)
     L, O, rows = concat(probs[:batch])
-    out[f"abs_pol_batch per instance (B={batch})"] = median_us(lambda: ap.abs_pol_batch(L, O, rows), nb) / batch
+    out[f"abs_pol_batch per instance (B={batch})"] = per(median_us(lambda: ap.abs_pol_batch(L, O, rows), nb), batch)
     Lm, Om, rowsm = concat(mins[:batch])
     bm = batch * 5
     rowsm_big = np.tile(rowsm, (5, 1))
-    out[f"abs_pol_minimal_batch per instance (B={bm})"] = median_us(
-        lambda: ap.abs_pol_minimal_batch(Lm, Om, rowsm_big), nb) / bm
+    out[f"abs_pol_minimal_batch per instance (B={bm})"] = per(median_us(
+        lambda: ap.abs_pol_minimal_batch(Lm, Om, rowsm_big), nb), bm)
     datab = core.pack(np.stack([o.slice_normal for _, o in probs[:batch]]),
                       np.stack([li.d[o.slice_line] for li, o in probs[:batch]]))
-    out[f"  core abs_pol.solve per instance (B={batch})"] = median_us(lambda: core.solve(datab), nb) / batch
+    out[f"  core abs_pol.solve per instance (B={batch})"] = per(median_us(lambda: core.solve(datab), nb), batch)
     data3b = corem.pack(np.stack([o.slice_normal for _, o in mins[:batch]] * 5),
                         np.stack([li.d[o.slice_line] for li, o in mins[:batch]] * 5))
-    out[f"  core abs_pol_minimal.solve per instance (B={bm})"] = median_us(lambda: corem.solve(data3b), nb) / bm
+    out[f"  core abs_pol_minimal.solve per instance (B={bm})"] = per(median_us(lambda: corem.solve(data3b), nb),
+                                                                     bm)
     return out
 
 
@@ -133,17 +144,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", action="store_true", help="exit 1 if a target is missed")
     args = p.parse_args(argv)
     rounds = [measure(args.repeat, args.batch, args.seed) for _ in range(args.rounds)]
-    best = {k: min(r[k] for r in rounds) for k in rounds[0]}
+    best = {k: (min(r[k][0] for r in rounds), min(r[k][1] for r in rounds)) for k in rounds[0]}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nabs_pol speed (median us; best of {args.rounds} rounds; numpy {np.__version__}; "
           f"load average {load:.1f} on {os.cpu_count()} cores)")
-    print(f"{'entry':52s} {'us':>10s} {'target':>8s} {'ok':>4s}")
+    print(f"{'entry':52s} {'wall us':>10s} {'cpu us':>10s} {'target':>8s} {'ok':>4s}")
     ok_all = True
-    for k, v in best.items():
+    for k, (v, c) in best.items():
         tgt = target_of(k)
         ok = "" if tgt is None else ("yes" if v <= tgt else "NO")
         ok_all &= ok != "NO"
-        print(f"{k:52s} {v:10.1f} {'' if tgt is None else f'{tgt:.0f}':>8s} {ok:>4s}")
+        print(f"{k:52s} {v:10.1f} {c:10.1f} {'' if tgt is None else f'{tgt:.0f}':>8s} {ok:>4s}")
     return 0 if (ok_all or not args.check) else 1
 
 

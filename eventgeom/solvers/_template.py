@@ -68,8 +68,18 @@ class Template:
     newton_steps: int = 0
 
     def __post_init__(self) -> None:
+        nv = self.n_unknowns
         object.__setattr__(self, "_eq_dexp", np.maximum(self.eq_exp - 1, 0))
         object.__setattr__(self, "_eq_deg", int(self.eq_exp.max()))
+        # gather indices into the power table P (..., nv, deg + 1) for all monomials at once:
+        # P[..., _var, eq_exp] = (x_j^e_j) (..., T, nv) and P[..., _var, _eq_dexp] for d/dx_j
+        object.__setattr__(self, "_var", np.broadcast_to(np.arange(nv), self.eq_exp.shape))
+        object.__setattr__(self, "_own", np.eye(nv, dtype=bool)[None])  # (1, nv, nv): factor k == j
+        object.__setattr__(self, "_eq_fexp", self.eq_exp.astype(float))
+        # preallocated action-matrix template: unit rows set once, reducible rows filled per call
+        M0 = np.zeros((self.n_solutions, self.n_solutions))
+        M0[self.unit_rows, self.unit_cols] = 1.0
+        object.__setattr__(self, "_M0", M0)
 
     # -- input --------------------------------------------------------------------------------------
     def check_data(self, data) -> NDArray[np.float64]:
@@ -101,9 +111,7 @@ class Template:
                     X[k] = np.linalg.solve(C0[k], C1[k])
                 except np.linalg.LinAlgError:
                     pass
-        N = self.n_solutions
-        M = np.zeros((c.shape[0], N, N))
-        M[:, self.unit_rows, self.unit_cols] = 1.0
+        M = np.repeat(self._M0[None], c.shape[0], axis=0)
         M[:, self.red_rows, :] = -X[:, self.red_x, :]
         return M
 
@@ -135,25 +143,20 @@ class Template:
     def equations(self, FcT: NDArray[np.float64], x: NDArray, jacobian: bool = True
                   ) -> tuple[NDArray, NDArray | None]:
         """Equation values ``F (n, N, n_eq)`` and optionally Jacobians ``(n, N, n_eq, nv)`` at ``x (n, N, nv)``."""
-        P = np.ones(x.shape + (self._eq_deg + 1,), dtype=x.dtype)
+        P = np.empty(x.shape + (self._eq_deg + 1,), dtype=x.dtype)  # powers x_j^k
+        P[..., 0] = 1.0
         for k in range(1, self._eq_deg + 1):
             P[..., k] = P[..., k - 1] * x
-        nv = self.n_unknowns
-        E = [P[..., j, self.eq_exp[:, j]] for j in range(nv)]
-        mono = E[0]
-        for j in range(1, nv):
-            mono = mono * E[j]
-        F = mono @ FcT
+        E = P[..., self._var, self.eq_exp]  # x_j^e_j: (n, N, T, nv)
         if not jacobian:
-            return F, None
-        cols = []
-        for j in range(nv):
-            d = P[..., j, self._eq_dexp[:, j]] * self.eq_exp[:, j]
-            for k in range(nv):
-                if k != j:
-                    d = d * E[k]
-            cols.append(d @ FcT)
-        return F, np.stack(cols, axis=-1)
+            return np.prod(E, axis=-1) @ FcT, None
+        # row 0: the monomials; row 1 + j: their derivative in x_j (e_j x_j^(e_j - 1) prod_{k != j})
+        D = P[..., self._var, self._eq_dexp] * self._eq_fexp  # (n, N, T, nv)
+        Q = np.empty(E.shape[:-1] + (1 + E.shape[-1], E.shape[-1]), dtype=E.dtype)  # (n, N, T, 1 + nv, nv)
+        Q[..., 0, :] = E
+        Q[..., 1:, :] = np.where(self._own, D[..., :, None], E[..., None, :])
+        V = np.swapaxes(np.prod(Q, axis=-1), -1, -2) @ FcT[:, None]  # (n, N, 1 + nv, n_eq)
+        return V[..., 0, :], np.swapaxes(V[..., 1:, :], -1, -2)
 
     def evaluate(self, data, x, coefficients: Callable[[NDArray[np.float64]], NDArray[np.float64]]) -> NDArray:
         """The equations at candidate solutions ``x (..., N, nv)`` -> ``(..., N, n_eq)``."""
@@ -174,10 +177,10 @@ class Template:
         inst, root = np.nonzero(real)
         if inst.size == 0:
             return x
-        FcT = self.coefficient_table(c)[inst]  # (K, T, n_eq)
+        FcT = self.coefficient_table(c[inst])  # (K, T, n_eq)
         xr = x.real[inst, root][:, None, :]  # (K, 1, nv)
         F, Jf = self.equations(FcT, xr)
-        r = np.linalg.norm(F, axis=-1)
+        r = np.sqrt(np.sum(F * F, axis=-1))  # |F| (as np.linalg.norm, without its overhead)
         for step in range(steps):
             try:
                 dx = np.linalg.solve(Jf, F[..., None])[..., 0]
@@ -186,7 +189,7 @@ class Template:
             xn = xr - dx
             more = step + 1 < steps
             Fn, Jn = self.equations(FcT, xn, jacobian=more)
-            rn = np.linalg.norm(Fn, axis=-1)
+            rn = np.sqrt(np.sum(Fn * Fn, axis=-1))
             better = rn < r
             xr = np.where(better[..., None], xn, xr)
             if more:

@@ -87,7 +87,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DegenerateError
-from ..geometry import Pose, cayley_to_R, cross3, so3_exp
+from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import ORTH_WEIGHT, SolveInfo, check_problem, refine_pose
@@ -157,29 +157,32 @@ def _frames(rng: np.random.Generator | None) -> Array:
 def _slice_arrays(lines: Lines3D, obs: Observations
                   ) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
     """Per-slice ``d, m, n`` (S, 3), the square root ``G_s`` (S, 3, 3) of the event scatter
-    ``G_s' G_s = H_s = sum_e h_e h_e'`` (``G_s = diag(sqrt(eig)) U'``), and the in-plane inverse
-    scatter ``C_s = sum_{j=2,3} u_j u_j' / lambda_j`` (S, 3, 3): to first order the covariance of a
-    total-least-squares normal is ``sigma^2 C_s``, so ``Var(n_s . a) ~ sigma^2 a' C_s a`` for a
-    direction ``a`` in the event plane. Also per slice the total-least-squares fit residual
-    ``sum_e (h_e . n_s)^2`` (S,) and its degrees of freedom ``k_s - 2`` (S,) (the event-noise
-    estimate ``sigma^2 = sum residual / sum dof`` of :func:`_implausible`)."""
+    ``G_s' G_s = H_s = sum_e h_e h_e'`` (``G_s = diag(sqrt(eig)) U'``), and a square root ``W_s``
+    (S, 3, 2) of the in-plane inverse scatter ``C_s = W_s W_s' = sum_{j=2,3} u_j u_j' / lambda_j``:
+    to first order the covariance of a total-least-squares normal is ``sigma^2 C_s``, so
+    ``Var(n_s . a) ~ sigma^2 a' C_s a = sigma^2 |W_s' a|^2`` for a direction ``a`` in the event
+    plane. Also per slice the total-least-squares fit residual ``sum_e (h_e . n_s)^2`` (S,) and
+    its degrees of freedom ``k_s - 2`` (S,) (the event-noise estimate
+    ``sigma^2 = sum residual / sum dof`` of :func:`_implausible`; ``dof + 2`` is the slice's
+    event count)."""
     S = obs.n_slices
-    d = lines.d[obs.slice_line]
-    m = lines.m[obs.slice_line]
-    n = np.asarray(obs.slice_normal)
+    sl = obs.slice_line
+    d = lines.d[sl]
+    m = lines.m[sl]
+    n = np.asarray(obs.slice_normal, dtype=float)
     h, es = obs.event_bearing, obs.event_slice
-    hh = (h[:, :, None] * h[:, None, :]).reshape(-1, 9)
-    idx = (es[:, None] * 9 + np.arange(9)).ravel()
-    H = np.bincount(idx, weights=hh.ravel(), minlength=9 * S).reshape(S, 3, 3)
+    hh = h[:, :, None] * h[:, None, :]
+    idx = es[:, None] * 9 + _AR9
+    H = np.bincount(idx.ravel(), weights=hh.ravel(), minlength=9 * S).reshape(S, 3, 3)
     ev, U = np.linalg.eigh(H)
-    G = np.sqrt(np.maximum(ev, 0.0))[:, :, None] * np.swapaxes(U, -1, -2)
+    Ut = np.swapaxes(U, -1, -2)
+    G = np.sqrt(np.maximum(ev, 0.0))[:, :, None] * Ut
     top = ev[:, 1:]
-    with np.errstate(divide="ignore"):
-        inv = np.where(top > 1e-12 * np.maximum(ev[:, 2:], 1e-300), 1.0 / top, 0.0)
-    C = (U[:, :, 1:] * inv[:, None, :]) @ np.swapaxes(U[:, :, 1:], -1, -2)
+    inv = np.divide(1.0, top, out=np.zeros_like(top), where=top > 1e-12 * np.maximum(ev[:, 2:], 1e-300))
+    W = U[:, :, 1:] * np.sqrt(inv)[:, None, :]
     resid = np.einsum("si,sij,sj->s", n, H, n)
     dof = np.bincount(es, minlength=S) - 2.0
-    return d, m, n, G, C, resid, dof
+    return d, m, n, G, W, resid, dof
 
 
 def _sigma2(resid: Array, dof: Array) -> Array:
@@ -189,13 +192,18 @@ def _sigma2(resid: Array, dof: Array) -> Array:
 
 
 _EYE = np.eye(3)
+_AR9 = np.arange(9)
+#: Levi-Civita symbol: ``(x cross y)_l = eps[l, j, k] x_j y_k``.
+_EPS = np.zeros((3, 3, 3))
+_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
+_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0
 
 
 def _solve3(M: Array, b: Array) -> Array:
     """Solve ``M x = b`` for stacks of 3x3 systems (..., 3, 3), (..., 3) by the adjugate.
 
-    Elementwise (much faster than LAPACK for many tiny systems); used for symmetric
-    positive-definite, regularised Gauss-Newton and normal-equation matrices only.
+    Elementwise; the fallback of :func:`_solve` when LAPACK rejects a (numerically) singular
+    system (inf/NaN solutions for that one only instead of an exception for all).
     """
     a, bb, c = M[..., 0, 0], M[..., 0, 1], M[..., 0, 2]
     d, e, f = M[..., 1, 0], M[..., 1, 1], M[..., 1, 2]
@@ -210,12 +218,58 @@ def _solve3(M: Array, b: Array) -> Array:
         return np.sum(inv * b[..., None, :], axis=-1) / det[..., None]
 
 
+def _solve(M: Array, b: Array) -> Array:
+    """Solve ``M x = b`` for stacks of regularised 3x3 systems (..., 3, 3), (..., 3)."""
+    try:
+        return np.linalg.solve(M, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:  # an exactly singular system: elementwise, inf/NaN for it only
+        return _solve3(M, b)
+
+
+#: ``[w]x.ravel() = w @ _SKEW9``.
+_SKEW9 = np.zeros((3, 9))
+_SKEW9[2, 1] = _SKEW9[0, 5] = _SKEW9[1, 6] = -1.0
+_SKEW9[1, 2] = _SKEW9[2, 3] = _SKEW9[0, 7] = 1.0
+
+
+def _skew(w: Array) -> Array:
+    """``[w]x`` (..., 3, 3) of finite float arrays (..., 3), unchecked
+    (see :func:`eventgeom.geometry.skew`)."""
+    return (w @ _SKEW9).reshape(w.shape[:-1] + (3, 3))
+
+
+def _exp(phi: Array) -> Array:
+    """Rodrigues' formula ``exp([phi]x) = cos(th) I + (sin th / th) [phi]x + (1 - cos th)/th^2 phi phi'``
+    (as :func:`eventgeom.geometry.so3_exp`, without its input conversion) in half angles,
+    ``sin th / th = 2 q cos(th/2)``, ``(1 - cos th)/th^2 = 2 q^2`` with ``q = sin(th/2) / th``
+    (``1/2`` at ``th = 0``): no cancellation and exact near zero."""
+    th2 = np.einsum("...i,...i->...", phi, phi)
+    th = np.sqrt(th2)
+    half = 0.5 * th
+    q = np.divide(np.sin(half), th, out=np.full_like(th, 0.5), where=th > 0)
+    a = (2.0 * q * np.cos(half))[..., None, None]
+    b = (2.0 * q * q)[..., None, None]
+    R = b * (phi[..., :, None] * phi[..., None, :]) + a * _skew(phi)
+    return R + (1.0 - b * th2[..., None, None]) * _EYE
+
+
+def _cayley(s: Array) -> Array:
+    """:func:`eventgeom.geometry.cayley_to_R` (same overflow-free formula) without its input
+    conversion: rotations (..., 3, 3) of finite Cayley parameters (..., 3), huge ones included."""
+    r = np.max(np.abs(s), axis=-1, keepdims=True)
+    r = np.where(r > 1.0, r, 1.0)
+    c = r * np.sqrt(np.sum((s / r) ** 2, axis=-1, keepdims=True) + (1.0 / r) ** 2)  # sqrt(1 + s's)
+    u = s / c
+    uu = np.sum(u * u, axis=-1)[..., None, None]
+    return (1.0 - 2.0 * uu) * _EYE + 2.0 * _skew(u / c) + 2.0 * u[..., :, None] * u[..., None, :]
+
+
 def _real_roots(s: Array, imag_tol: float, n_fallback: int) -> tuple[Array, Array]:
     """Real parts (..., K, 3) and keep-mask (..., K) of complex roots (..., K, 3)."""
+    re, im = s.real, s.imag
     with np.errstate(all="ignore"):
-        re = s.real
-        rel = np.max(np.abs(s.imag), axis=-1) / (1.0 + np.sqrt(np.sum(re * re, axis=-1)))
-    finite = np.all(np.isfinite(re) & np.isfinite(s.imag), axis=-1)
+        rel = np.max(np.abs(im), axis=-1) / (1.0 + np.sqrt(np.sum(re * re, axis=-1)))
+    finite = np.all(np.isfinite(re) & np.isfinite(im), axis=-1)
     rel = np.where(finite & np.isfinite(rel), rel, np.inf)  # NaN/inf roots never pass
     keep = rel <= imag_tol
     none = ~np.any(keep, axis=-1)
@@ -227,81 +281,123 @@ def _real_roots(s: Array, imag_tol: float, n_fallback: int) -> tuple[Array, Arra
     return np.where(keep[..., None], re, 0.0), keep
 
 
-def _polish_rotations(R: Array, n: Array, d: Array, steps: int, C: Array | None = None) -> Array:
-    """Gauss-Newton on ``r_s = n_s . (R d_s)``: R (B, K, 3, 3); n, d (B, S, 3).
+def _polish_matrices(n: Array, W: Array | None) -> Array:
+    """Per-slice ``P_s = [[n_s]x | n_s | W_s]`` (B, S, 3, 4 or 6): for ``a = R d_s`` the row
+    ``a' P_s`` is ``(J_s, r_s, W_s' a)`` with ``J_s = a x n_s``, ``r_s = n_s . a`` (one product for
+    the Jacobian, the residual and the variance ``|W_s' a|^2`` of :func:`_polish_rotations`)."""
+    parts = [_skew(n), n[..., :, None]]  # a' [n]x = ([n]x' a)' = (a x n)'
+    if W is not None:
+        parts.append(W)
+    return np.concatenate(parts, axis=-1)
 
-    With ``C`` (B, S, 3, 3) the residuals are weighted by ``1 / (a' C_s a)``, ``a = R d_s``,
-    refreshed every step (see :func:`_slice_arrays`); padded slices (``n = 0``) drop out.
+
+def _polish_rotations(R: Array, d: Array, P: Array, steps: int, weighted: bool) -> Array:
+    """Gauss-Newton on ``r_s = n_s . (R d_s)``: R (B, K, 3, 3); d (B, S, 3); P (B, S, 3, 4|6) from
+    :func:`_polish_matrices`.
+
+    With ``weighted`` the residuals are weighted by ``1 / (a' C_s a) = 1 / |W_s' a|^2``,
+    ``a = R d_s``, refreshed every step (see :func:`_slice_arrays`); padded slices (``n = 0``)
+    drop out.
     """
+    dk = d[:, None]
+    Pk = P[:, None] if weighted else P[:, None, :, :, :4]
     for _ in range(steps):
-        a = d[:, None] @ np.swapaxes(R, -1, -2)  # R d_s: (B, K, S, 3)
-        r = np.sum(a * n[:, None], axis=-1)
-        J = cross3(a, n[:, None])
-        if C is not None:
-            var = np.sum(a[..., :, None] * C[:, None] * a[..., None, :], axis=(-1, -2))
-            with np.errstate(divide="ignore"):
-                wt = np.where(var > 0, 1.0 / var, 0.0)
+        a = dk @ np.swapaxes(R, -1, -2)  # R d_s: (B, K, S, 3)
+        Z = (a[..., None, :] @ Pk)[..., 0, :]  # (J, r[, W' a]): (B, K, S, 4|6)
+        Z4 = Z[..., :4]
+        if weighted:
+            var = Z[..., 4] ** 2 + Z[..., 5] ** 2
+            wt = np.divide(1.0, var, out=np.zeros_like(var), where=var > 0)
             wt = wt / np.maximum(np.max(wt, axis=-1, keepdims=True), 1e-300)
-            Jw = J * wt[..., None]
+            Zw = Z4 * wt[..., None]
         else:
-            Jw = J
-        JtJ = np.swapaxes(Jw, -1, -2) @ J
-        Jtr = np.sum(Jw * r[..., None], axis=-2)
+            Zw = Z4
+        N = np.swapaxes(Zw, -1, -2) @ Z4  # [[J'WJ, J'Wr], ...]: (B, K, 4, 4)
+        JtJ = N[..., :3, :3]
         tr = (JtJ[..., 0, 0] + JtJ[..., 1, 1] + JtJ[..., 2, 2])[..., None, None]
         JtJ = JtJ + (1e-12 * tr + 1e-300) * _EYE
-        R = so3_exp(-_solve3(JtJ, Jtr)) @ R
+        R = _exp(-_solve(JtJ, N[..., :3, 3])) @ R
     return R
 
 
-def _translations_costs(R: Array, d: Array, m: Array, n: Array, G: Array, w: float
-                        ) -> tuple[Array, Array, Array]:
+def _translation_matrices(n: Array, G: Array, W: Array | None = None) -> Array:
+    """Per-slice ``T_s`` (B, S, 6, 13 or 15) with ``[a, b]' T_s = (rows of [G_s [a]x | G_s b]
+    (3 x 4, row-major), n_s . a[, W_s' a])`` for ``a = R d_s``, ``b = R m_s``: one product gives the
+    three collinearity rows of the slice (``G_i x a``, ``G_i . b``), its orthogonality residual
+    and, with ``W``, the square root of its variance shape (see :func:`_translations_costs`)."""
+    B, S = G.shape[:2]
+    T = np.zeros((B, S, 6, 13 if W is None else 15))
+    T4 = T[..., :12].reshape(B, S, 6, 3, 4)  # a view
+    T4[:, :, :3, :, :3] = np.einsum("bsij,ljm->bsmil", G, _EPS)  # (G_i x a)_l = eps_ljm G_ij a_m
+    T4[:, :, 3:, :, 3] = np.swapaxes(G, -1, -2)
+    T[:, :, :3, 12] = n
+    if W is not None:
+        T[:, :, :3, 13:] = W
+    return T
+
+
+def _translations_costs(R: Array, d: Array, m: Array, T: Array, w: float
+                        ) -> tuple[Array, Array, Array, Array, Array | None]:
     """Least-squares translation, pose cost and translation condition for candidates.
 
     Parameters
     ----------
     R : (B, K, 3, 3) candidate rotations
-    d, m, n : (B, S, 3) slice line direction, moment and event-plane normal (zero rows = padding)
-    G : (B, S, 3, 3) per-slice square root of the event scatter, ``G' G = sum_e h_e h_e'``
+    d, m : (B, S, 3) slice line direction and moment (zero rows = padding)
+    T : (B, S, 6, 13|15) per-slice matrices of :func:`_translation_matrices` (from the normals,
+        the square roots ``G_s`` of the event scatters, ``G_s' G_s = sum_e h_e h_e'``, and
+        optionally ``W_s``)
     w : orthogonality weight
 
     Returns
     -------
-    t : (B, K, 3); cost : (B, K); cond : (B, K) (condition number of the t rows)
+    t : (B, K, 3); cost : (B, K); cond : (B, K) (condition number of the t rows);
+    orth : (B, K, S) orthogonality residuals ``n_s . R d_s``; var : (B, K, S) their variance
+    shapes ``|W_s' R d_s|^2`` (None without ``W``)
 
     Notes
     -----
     With ``l_s = R m_s + t x R d_s = b_s - [a_s]x t`` the algebraic collinearity cost is
-    ``sum_e (h_e . l_s)^2 = sum_s |G_s l_s|^2``: the three rows ``G_s (b_s - [a_s]x t)`` of a slice
-    stand for all its events exactly. Solved by the normal equations (3x3, adjugate) plus one step
-    of iterative refinement with the explicit rows, which recovers the accuracy of a QR solve for
-    condition numbers up to ~1e7.
+    ``sum_e (h_e . l_s)^2 = |G_s l_s|^2``, so the three rows ``G_s [a_s]x t = G_s b_s`` per slice
+    stand for all its events exactly. Solved by the normal equations (3x3, by their
+    eigendecomposition, which also gives the condition number) plus one step of iterative
+    refinement with the explicit rows, which recovers the accuracy of a QR solve for
+    condition numbers up to ~1e7. The distance numerators ``|G_s l_s|^2`` are the final residuals
+    of those rows.
     """
+    B_, K = R.shape[:2]
+    S = d.shape[1]
     Rt = np.swapaxes(R, -1, -2)
-    a = d[:, None] @ Rt  # R d: (B, K, S, 3)
-    b = m[:, None] @ Rt  # R m
-    Gk = G[:, None]  # (B, 1, S, 3, 3)
-    A = cross3(Gk, a[..., None, :])  # G [a]x: row i is G_i x a, (B, K, S, 3, 3)
-    y = np.sum(Gk * b[..., None, :], axis=-1)  # G b : (B, K, S, 3)
-    B_, K, S = A.shape[:3]
-    A = A.reshape(B_, K, 3 * S, 3)
-    y = y.reshape(B_, K, 3 * S)
-    At = np.swapaxes(A, -1, -2)
-    M = At @ A
-    ev = np.linalg.eigvalsh(M)
+    ab = np.concatenate([d, m], axis=-1).reshape(B_, 1, 2 * S, 3) @ Rt  # R d, R m: (B, K, 2S, 3)
+    ab = ab.reshape(B_, K, S, 1, 6)
+    X = (ab @ T[:, None])[..., 0, :]  # (B, K, S, 13)
+    Ay = X[..., :12].reshape(B_, K, 3 * S, 4)  # rows [G [a]x | G b]
+    orth = X[..., 12]
+    var = X[..., 13] ** 2 + X[..., 14] ** 2 if X.shape[-1] == 15 else None
+    N = np.swapaxes(Ay, -1, -2) @ Ay  # (B, K, 4, 4)
+    ev, V = np.linalg.eigh(N[..., :3, :3])
     cond = np.sqrt(np.where(ev[..., 0] > 0, ev[..., -1] / np.maximum(ev[..., 0], 1e-300), np.inf))
-    M = M + (1e-14 * ev[..., -1:, None] + 1e-300) * _EYE  # finite t for a singular system
-    t = _solve3(M, (At @ y[..., None])[..., 0])
-    res = y - (A @ t[..., None])[..., 0]
-    t = t + _solve3(M, (At @ res[..., None])[..., 0])
-    l = b + cross3(t[:, :, None], a)
-    gl = np.sum(Gk * l[..., None, :], axis=-1)
+    # (M + reg I)^-1 = V diag(1 / (ev + reg)) V': the regularised inverse (finite t for a singular
+    # system) from the same decomposition, one LAPACK call for the condition and both solves
+    Minv = (V / (ev + (1e-14 * ev[..., -1:] + 1e-300))[..., None, :]) @ np.swapaxes(V, -1, -2)
+    t = (Minv @ N[..., :3, 3:])[..., 0]
+    v = np.empty((B_, K, 4, 1))
+    v[..., :3, 0] = -t
+    v[..., 3, 0] = 1.0
+    res = Ay @ v  # G b - G [a]x t: (B, K, 3S, 1)
+    t = t + (Minv @ (np.swapaxes(Ay, -1, -2) @ res)[..., :3, :])[..., 0]
+    v[..., :3, 0] = -t
+    gl = (Ay @ v).reshape(B_, K, S, 3)  # G_s l_s
     num = np.sum(gl * gl, axis=-1)
-    den = l[..., 0] ** 2 + l[..., 1] ** 2
+    a0, a1, a2 = ab[..., 0, 0], ab[..., 0, 1], ab[..., 0, 2]
+    t0, t1, t2 = t[..., 0, None], t[..., 1, None], t[..., 2, None]
+    l0 = ab[..., 0, 3] + (t1 * a2 - t2 * a1)
+    l1 = ab[..., 0, 4] + (t2 * a0 - t0 * a2)
+    den = l0 * l0 + l1 * l1
     with np.errstate(divide="ignore", invalid="ignore"):
         dist2 = np.where(den > 0, num / den, np.where(num > 0, np.inf, 0.0))
-    orth = np.sum(n[:, None] * a, axis=-1)
     cost = np.sum(dist2, axis=-1) + w * w * np.sum(orth * orth, axis=-1)
-    return t, cost, cond
+    return t, cost, cond, orth, var
 
 
 def _dedup(R: Array, keep: Array, cost: Array, tol: float) -> Array:
@@ -337,7 +433,8 @@ class BatchResult:
     valid : ndarray of bool, shape (B, K)
         Real, distinct candidates; the valid ones come first.
     cond : ndarray, shape (B, K)
-        Condition number of each translation system.
+        Condition number of each translation system. (``R``, ``t`` and ``cond`` of entries whose
+        ``valid`` is False are placeholders, e.g. the identity, zeros and ``inf``.)
     n_real : ndarray of int, shape (B,)
         Real roots before merging duplicates (over all frames and passes).
     second_pass : ndarray of bool, shape (B,)
@@ -359,7 +456,7 @@ class BatchResult:
 
 def _roots(core: ModuleType, n: Array, d: Array, Qs: Array) -> Array:
     """Complex Cayley roots (B, F, N, 3) of ``R Q_k'`` for frames ``Qs`` (F, 3, 3); n, d (B, S, 3)."""
-    dq = np.einsum("fij,bsj->bfsi", Qs, d)
+    dq = d[:, None] @ np.swapaxes(Qs, -1, -2)  # Q_k d_s: (B, F, S, 3)
     nq = np.broadcast_to(n[:, None], dq.shape)
     with np.errstate(all="ignore"):
         return np.asarray(core.solve(core.pack(nq, dq)))
@@ -369,48 +466,60 @@ def _rotations(s: Array, Qs: Array, imag_tol: float, n_fallback: int) -> tuple[A
     """Rotations (B, F*N, 3, 3) and keep-mask of roots ``s`` (B, F, N, 3) solved in frames ``Qs``."""
     B, F, N = s.shape[:3]
     sr, keep = _real_roots(s.reshape(B, F * N, 3), imag_tol, n_fallback)
-    R = cayley_to_R(sr).reshape(B, F, N, 3, 3) @ Qs[None, :, None]
+    R = _cayley(sr).reshape(B, F, N, 3, 3) @ Qs[None, :, None]
     R = R.reshape(B, F * N, 3, 3)
     return np.where(keep[..., None, None], R, _EYE), keep
 
 
 def _compress(R: Array, keep: Array) -> tuple[Array, Array]:
     """Move the kept candidates first and drop the columns no instance keeps."""
-    K = max(int(np.max(np.count_nonzero(keep, axis=-1), initial=0)), 1)
+    cnt = np.count_nonzero(keep, axis=-1)
+    K = max(int(cnt.max(initial=0)), 1)
+    if R.shape[0] == 1:  # one instance: a plain gather of the kept columns
+        idx = np.flatnonzero(keep[0]) if cnt[0] else np.zeros(1, np.intp)
+        return R[:, idx], keep[:, idx]
     order = np.argsort(~keep, axis=-1, kind="stable")[:, :K]
     rows = np.arange(R.shape[0])[:, None]
     return R[rows, order], keep[rows, order]
 
 
 def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float, frames: Array,
-            imag_tol: float, polish_steps: int, C: Array | None = None, weighted: bool = False,
+            imag_tol: float, polish_steps: int, W: Array | None = None, weighted: bool = False,
             sig2: Array | None = None, n_fallback: int = 3) -> BatchResult:
     """Solve B instances: d, m, n (B, S, 3), G (B, S, 3, 3) scatter roots (zero rows pad slices).
 
     ``frames`` (4, 3, 3): rotations with orthonormal quaternions; the first is the main frame, the
-    other three the second pass (see the module docstring). ``C`` (B, S, 3, 3): normal covariance
-    shapes (weights of the polish when ``weighted``); ``sig2`` (B,): event noise variance estimate;
-    with both, a best candidate whose orthogonality residuals are implausibly large for that
-    noise triggers the second pass too (verification, module docstring step 2).
+    other three the second pass (see the module docstring). ``W`` (B, S, 3, 2): square roots of
+    the normal covariance shapes ``C_s = W_s W_s'`` (weights of the polish when ``weighted``);
+    ``sig2`` (B,): event noise variance estimate; with both, a best candidate whose orthogonality
+    residuals are implausibly large for that noise triggers the second pass too (verification,
+    module docstring step 2).
     """
     core = _core(core_name)
     B = d.shape[0]
-    Cw = C if weighted else None
+    weighted = weighted and W is not None
+    P = _polish_matrices(n, W if weighted else None) if polish_steps else None
+    verify = W is not None and sig2 is not None
+    T = _translation_matrices(n, G, W if verify else None)
     s = _roots(core, n, d, frames[:1])  # (B, 1, N, 3)
     mag = np.sqrt(np.sum(s.real**2 + s.imag**2, axis=-1))
     bad = np.any(~np.isfinite(mag) | (mag > LARGE_ROOT), axis=(1, 2))
     R, keep = _rotations(s, frames[:1], imag_tol, n_fallback)
 
-    def sub(x: Array | None, idx: NDArray[np.int64]) -> Array | None:
-        return None if x is None else x[idx]
+    def sub(x: Array | None, idx: NDArray[np.int64] | None) -> Array | None:
+        return x if (x is None or idx is None) else x[idx]
 
     parts: list[tuple[NDArray[np.int64], BatchResult]] = []
-    good = np.flatnonzero(~bad)
+    if not bad.any():  # the common case: every instance solved in the main frame
+        good, gi = np.arange(B), None
+    else:
+        good = np.flatnonzero(~bad)
+        gi = good
     if good.size:
-        r1 = _candidates(R[good], keep[good], d[good], m[good], n[good], G[good], sub(Cw, good), w,
-                         polish_steps, bad[good])
-        if C is not None and sig2 is not None:
-            sus = _implausible(r1, d[good], n[good], C[good], sig2[good])
+        r1, orth, var = _candidates(sub(R, gi), sub(keep, gi), sub(d, gi), sub(m, gi), sub(P, gi),
+                                    sub(T, gi), w, polish_steps, weighted, bad[good])
+        if verify:
+            sus = _implausible(r1, orth, var, sub(n, gi), sig2[good])
             if np.any(sus):
                 bad[good[sus]] = True
                 r1 = _rows(r1, ~sus)
@@ -425,8 +534,8 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
         R2, keep2 = _rotations(s2, frames[1:], imag_tol, n_fallback)
         R2 = np.concatenate([R[redo], R2], axis=1)
         keep2 = np.concatenate([keep[redo], keep2], axis=1)
-        parts.append((redo, _candidates(R2, keep2, d[redo], m[redo], n[redo], G[redo], sub(Cw, redo), w,
-                                        polish_steps, bad[redo])))
+        parts.append((redo, _candidates(R2, keep2, d[redo], m[redo], sub(P, redo), T[redo], w,
+                                        polish_steps, weighted, bad[redo])[0]))
     if len(parts) == 1 and parts[0][0].size == B:
         return parts[0][1]
     K = max(r.R.shape[1] for _, r in parts)
@@ -445,67 +554,108 @@ def _rows(r: BatchResult, mask: NDArray[np.bool_]) -> BatchResult:
                        r.second_pass[mask])
 
 
-def _implausible(r: BatchResult, d: Array, n: Array, C: Array, sig2: Array) -> NDArray[np.bool_]:
+def _implausible(r: BatchResult, orth: Array, var: Array, n: Array, sig2: Array) -> NDArray[np.bool_]:
     """Best candidates whose orthogonality residuals are implausible for the event noise.
 
-    ``chi2 = sum_s r_s^2 / (sigma^2 a' C_s a) / S`` with ``r_s = n_s . (R d_s)``, ``a = R d_s`` and
+    ``chi2 = sum_s r_s^2 / (sigma^2 a' C_s a) / S`` with ``r_s = n_s . (R d_s)`` (``orth`` (b, S)),
+    ``a = R d_s``, ``a' C_s a = |W_s' a|^2`` (``var`` (b, S)) of the best candidate and
     ``sigma^2`` estimated from the event-plane fits; about 1 at the right rotation, and a lost
     root (the template failing on a rare ill-conditioned instance) gives a far larger value.
     """
-    R = r.R[:, 0]
-    a = d @ np.swapaxes(R, -1, -2)  # (b, S, 3)
-    res = np.sum(a * n, axis=-1)
-    var = np.sum(a[..., :, None] * C * a[..., None, :], axis=(-1, -2))
     S = np.count_nonzero(np.any(n != 0, axis=-1), axis=-1)
     s2 = np.maximum(sig2, SIGMA2_FLOOR)[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        chi2 = np.sum(np.where(var > 0, res * res / (var * s2), 0.0), axis=-1) / np.maximum(S, 1)
+        chi2 = np.sum(np.where(var > 0, orth * orth / (var * s2), 0.0), axis=-1) / np.maximum(S, 1)
     return ~r.valid[:, 0] | ~(chi2 <= CHI2_REDO)
 
 
-def _candidates(R: Array, keep: Array, d: Array, m: Array, n: Array, G: Array, C: Array | None, w: float,
-                polish_steps: int, second: NDArray[np.bool_]) -> BatchResult:
-    """Polish, translation, cost, merging of duplicates and ranking of candidates R (B, K, 3, 3)."""
+def _candidates(R: Array, keep: Array, d: Array, m: Array, P: Array | None, T: Array, w: float,
+                polish_steps: int, weighted: bool, second: NDArray[np.bool_]
+                ) -> tuple[BatchResult, Array, Array | None]:
+    """Polish, translation, cost, merging of duplicates and ranking of candidates R (B, K, 3, 3).
+
+    Also the best candidate's orthogonality residuals and variance shapes (B, S) (see
+    :func:`_translations_costs`; for :func:`_implausible`)."""
     R, keep = _compress(R, keep)
-    ok = np.all(np.isfinite(R), axis=(-1, -2))
-    if not np.all(ok):
+    ok = np.isfinite(R.reshape(R.shape[:-2] + (9,)).sum(axis=-1))
+    if not ok.all():
         keep = keep & ok
         R = np.where(ok[..., None, None], R, _EYE)
-    if polish_steps:
-        R = _polish_rotations(R, n, d, polish_steps, C)
-        ok = np.all(np.isfinite(R), axis=(-1, -2))
-        keep = keep & ok
-        R = np.where(ok[..., None, None], R, _EYE)
-    t, cost, cond = _translations_costs(R, d, m, n, G, w)
+    B, K = keep.shape
+    nk = int(np.count_nonzero(keep))
+    if B > 1 and nk < 0.75 * keep.size:
+        # ragged batch (instances with fewer real roots than the widest one): polish and solve only
+        # the kept candidates, each as its own instance, and scatter them back
+        bi, ki = np.nonzero(keep)
+        Rk = R[bi, ki][:, None]
+        if polish_steps:
+            Rk = _polish_rotations(Rk, d[bi], P[bi], polish_steps, weighted)
+        tk, ck, dk, ok_, vk = _translations_costs(Rk, d[bi], m[bi], T[bi], w)
+        R = R.copy()
+        R[bi, ki] = Rk[:, 0]
+        t = np.zeros((B, K, 3))
+        t[bi, ki] = tk[:, 0]
+        cost = np.full((B, K), np.inf)
+        cost[bi, ki] = ck[:, 0]
+        cond = np.full((B, K), np.inf)
+        cond[bi, ki] = dk[:, 0]
+        orth = np.zeros((B, K, d.shape[1]))
+        orth[bi, ki] = ok_[:, 0]
+        var = None
+        if vk is not None:
+            var = np.zeros((B, K, d.shape[1]))
+            var[bi, ki] = vk[:, 0]
+        ok = np.isfinite(R.reshape(R.shape[:-2] + (9,)).sum(axis=-1))
+        if not ok.all():
+            keep = keep & ok
+            R = np.where(ok[..., None, None], R, _EYE)
+    else:
+        if polish_steps:
+            R = _polish_rotations(R, d, P, polish_steps, weighted)
+            ok = np.isfinite(R.reshape(R.shape[:-2] + (9,)).sum(axis=-1))
+            if not ok.all():
+                keep = keep & ok
+                R = np.where(ok[..., None, None], R, _EYE)
+        t, cost, cond, orth, var = _translations_costs(R, d, m, T, w)
     keep = keep & np.isfinite(cost)
     n_real = np.count_nonzero(keep, axis=-1)
     cost = np.where(keep, cost, np.inf)
     keep = _dedup(R, keep, cost, DEDUP_TOL)
     cost = np.where(keep, cost, np.inf)
     order = np.argsort(cost, axis=-1, kind="stable")
-    rows = np.arange(R.shape[0])[:, None]
-    return BatchResult(R[rows, order], t[rows, order], cost[rows, order], keep[rows, order],
-                       cond[rows, order], n_real.astype(np.int64), second)
+    if R.shape[0] == 1:
+        o = order[0]
+        res = BatchResult(R[:, o], t[:, o], cost[:, o], keep[:, o], cond[:, o], n_real.astype(np.int64),
+                          second)
+    else:
+        rows = np.arange(R.shape[0])[:, None]
+        res = BatchResult(R[rows, order], t[rows, order], cost[rows, order], keep[rows, order],
+                          cond[rows, order], n_real.astype(np.int64), second)
+    rows0 = np.arange(R.shape[0])
+    best = order[:, 0]
+    return res, orth[rows0, best], (None if var is None else var[rows0, best])
 
 
 # ---------------------------------------------------------------------------- checks
-def _check_rotation_geometry(d: Array, solver: str) -> None:
-    """At least 3 distinct, not all parallel line directions (rotation about d is free otherwise)."""
-    sv = np.linalg.svd(d, compute_uv=False)
-    if sv.size < 2 or sv[1] <= 1e-9 * sv[0]:
+def _check_geometry(d: Array, n: Array, dof: Array, solver: str) -> None:
+    """Rotation: at least 3 distinct, not all parallel line directions ``d`` (S, 3) (the rotation
+    about d is free otherwise). Translation: the collinearity rows of one line all point along its
+    event-plane normal (noise-free), so a line gives one equation in ``t``: the normals ``n``
+    (S, 3) of the slices with events (``dof + 2`` events, :func:`_slice_arrays`) must span R^3."""
+    has_ev = dof > -2.0
+    both = bool(has_ev.all()) and d.shape[0] >= 3
+    if both:  # one batched SVD for both checks
+        sv_d, sv_n = np.linalg.svd(np.stack([d, n]), compute_uv=False)
+    else:
+        sv_d = np.linalg.svd(d, compute_uv=False)
+    if sv_d.size < 2 or sv_d[1] <= 1e-9 * sv_d[0]:
         raise DegenerateError(f"{solver}: all line directions are parallel; the rotation about them "
                               "is not determined")
-
-
-def _check_translation_geometry(lines: Lines3D, obs: Observations, solver: str) -> None:
-    """The collinearity rows of one line all point along its event-plane normal (noise-free), so a
-    line gives one equation in ``t``: the normals of the lines with events must span R^3."""
-    has_ev = np.bincount(obs.event_slice, minlength=obs.n_slices) > 0
-    if not np.any(has_ev):
-        raise DegenerateError(f"{solver}: no events; the translation needs collinearity rows")
-    n = obs.slice_normal[has_ev]
-    sv = np.linalg.svd(n, compute_uv=False)
-    if sv.size < 3 or sv[2] <= 1e-9 * sv[0]:
+    if not both:
+        if not np.any(has_ev):
+            raise DegenerateError(f"{solver}: no events; the translation needs collinearity rows")
+        sv_n = np.linalg.svd(n[has_ev], compute_uv=False)
+    if sv_n.size < 3 or sv_n[2] <= 1e-9 * sv_n[0]:
         raise DegenerateError(f"{solver}: the collinearity rows give fewer than 3 independent "
                               "equations in t (each line gives one: need >= 3 lines with events whose "
                               "event planes are not all through one direction)")
@@ -519,14 +669,6 @@ def _check_common(lines: Any, obs: Any, solver: str, imag_tol: float, polish_ste
         raise ValueError(f"{solver}: polish_steps must be an integer >= 0, found {polish_steps!r}")
 
 
-def _pose_unchecked(R: Array, t: Array) -> Pose:
-    """A :class:`Pose` without re-validating ``R`` (orthonormal by construction here)."""
-    p = object.__new__(Pose)
-    object.__setattr__(p, "R", np.array(R, dtype=float))
-    object.__setattr__(p, "t", np.array(t, dtype=float))
-    return p
-
-
 def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w: float,
             return_info: bool, solver: str, extra: dict[str, Any]) -> Any:
     valid = res.valid[0]
@@ -534,7 +676,9 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
     if k == 0:
         raise DegenerateError(f"{solver}: no real solution (degenerate input?)")
     Rs, ts, costs, conds = res.R[0, :k], res.t[0, :k], res.cost[0, :k], res.cond[0, :k]
-    poses = [_pose_unchecked(Rs[i], ts[i]) for i in range(k)]
+    # orthonormal by construction; each pose views its own rows of these fresh arrays
+    unchecked = Pose._unchecked
+    poses = [unchecked(Rs[i], ts[i]) for i in range(k)]
     if refine:
         from ._common import pose_cost
 
@@ -622,12 +766,11 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
     (ties). Four or more lines in general position determine it.
     """
     _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
-    d, m, n, G, C, fres, fdof = _slice_arrays(lines, obs)
-    _check_rotation_geometry(d, "abs_pol")
-    _check_translation_geometry(lines, obs, "abs_pol")
+    d, m, n, G, W, fres, fdof = _slice_arrays(lines, obs)
+    _check_geometry(d, n, fdof, "abs_pol")
     res = _engine("abs_pol", d[None], m[None], n[None], G[None], w=orth_weight,
                   frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps,
-                  C=C[None], weighted=weighted, sig2=_sigma2(fres, fdof)[None])
+                  W=W[None], weighted=weighted, sig2=_sigma2(fres, fdof)[None])
     return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol", {})
 
 
@@ -664,12 +807,11 @@ def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, ret
         of rank < 3, or no real root.
     """
     _check_common(lines, obs, "abs_pol_minimal", imag_tol, polish_steps)
-    if obs.n_slices != 3 or np.unique(obs.slice_line).size != 3:
+    if obs.n_slices != 3 or len(set(obs.slice_line.tolist())) != 3:
         raise DegenerateError("abs_pol_minimal needs exactly 3 slices of 3 distinct lines; found "
                               f"{obs.n_slices} slices of {np.unique(obs.slice_line).size} lines")
-    d, m, n, G, _, _, _ = _slice_arrays(lines, obs)
-    _check_rotation_geometry(d, "abs_pol_minimal")
-    _check_translation_geometry(lines, obs, "abs_pol_minimal")
+    d, m, n, G, _, _, fdof = _slice_arrays(lines, obs)
+    _check_geometry(d, n, fdof, "abs_pol_minimal")
     res = _engine("abs_pol_minimal", d[None], m[None], n[None], G[None], w=orth_weight,
                   frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps)
     return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol_minimal",
@@ -692,8 +834,8 @@ def _batch_arrays(lines: Lines3D, obs: Observations, slices: Any, k: int | None,
     if obs.n_slices and obs.slice_line.max() >= len(lines):
         raise ValueError(f"{solver}: obs.slice_line refers to line {int(obs.slice_line.max())} but lines "
                          f"has only {len(lines)}")
-    d, m, n, G, C, fres, fdof = _slice_arrays(lines, obs)
-    return d[idx], m[idx], n[idx], G[idx], C[idx], _sigma2(fres[idx], fdof[idx])
+    d, m, n, G, W, fres, fdof = _slice_arrays(lines, obs)
+    return d[idx], m[idx], n[idx], G[idx], W[idx], _sigma2(fres[idx], fdof[idx])
 
 
 def abs_pol_batch(lines: Lines3D, obs: Observations, slices: Any, *, rng: np.random.Generator | None = None,
@@ -721,9 +863,9 @@ def abs_pol_batch(lines: Lines3D, obs: Observations, slices: Any, *, rng: np.ran
         huge ``cond``. No ``refine``: polish chosen instances with
         :func:`~eventgeom.solvers._common.refine_pose`.
     """
-    d, m, n, G, C, sig2 = _batch_arrays(lines, obs, slices, None, "abs_pol_batch")
+    d, m, n, G, W, sig2 = _batch_arrays(lines, obs, slices, None, "abs_pol_batch")
     return _engine("abs_pol", d, m, n, G, w=orth_weight, frames=_frames(rng), imag_tol=imag_tol,
-                   polish_steps=polish_steps, C=C, weighted=weighted, sig2=sig2)
+                   polish_steps=polish_steps, W=W, weighted=weighted, sig2=sig2)
 
 
 def abs_pol_minimal_batch(lines: Lines3D, obs: Observations, slices: Any, *,
