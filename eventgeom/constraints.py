@@ -74,12 +74,21 @@ def event_image_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any,
 
 
 def _rotated_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) -> tuple[Array, Array]:
-    """Per event: ``Q R0 d`` and ``Q m_c0`` with ``Q = exp([omega]x tau_e)``, shapes (E, 3)."""
+    """Per event: ``Q R0 d`` and ``Q m_c0`` with ``Q = exp([omega]x tau_e)``, shapes (E, 3).
+
+    When every event carries its slice's time (windows as instants, as in the reference
+    generator) the rotations are computed once per slice and gathered.
+    """
     d, m = _line_of_slice(lines, obs)
     a0 = d @ pose.R.T
     m0 = m @ pose.R.T + cross3(pose.t[None, :], a0)
-    phi = np.asarray(omega, float)[None, :] * obs.event_time[:, None]
     es = obs.event_slice
+    w = np.asarray(omega, float)[None, :]
+    if np.array_equal(obs.event_time, obs.slice_time[es]):
+        phi = w * obs.slice_time[:, None]
+        c = so3_coeffs(phi)
+        return so3_rotate(phi, a0, c)[es], so3_rotate(phi, m0, c)[es]
+    phi = w * obs.event_time[:, None]
     c = so3_coeffs(phi)
     return so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
 

@@ -35,12 +35,26 @@ __all__ = ["vel_lin", "MIN_LINES"]
 MIN_LINES = 3
 
 
-def _lstsq(A: np.ndarray, b: np.ndarray, what: str) -> tuple[np.ndarray, float]:
+def _lstsq_svd(A: np.ndarray, b: np.ndarray, what: str) -> tuple[np.ndarray, float]:
     x, _, rank, sv = np.linalg.lstsq(A, b, rcond=None)
     if rank < A.shape[1] or sv[-1] <= 1e-10 * sv[0]:
         raise DegenerateError(f"vel_lin: the {what} rows do not determine it (rank {rank} < "
                               f"{A.shape[1]}): need >= 3 lines seen in >= 2 windows")
     return x, float(sv[0] / sv[-1])
+
+
+def _lstsq(A: np.ndarray, b: np.ndarray, what: str) -> tuple[np.ndarray, float]:
+    """Least squares for 3 unknowns by the normal equations plus one refinement step (for the
+    many well-conditioned event rows; the few, time-scaled omega rows use the SVD)."""
+    G = A.T @ A
+    ev = np.linalg.eigvalsh(G)
+    cond = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
+    if not cond < 1e10:
+        raise DegenerateError(f"vel_lin: the {what} rows do not determine it (condition {cond:.3g}): need "
+                              ">= 3 lines seen in >= 2 windows")
+    x = np.linalg.solve(G, A.T @ b)
+    x = x + np.linalg.solve(G, A.T @ (b - A @ x))
+    return x, cond
 
 
 def check_velocity_problem(lines: Any, obs: Any, pose: Any, solver: str) -> None:
@@ -79,7 +93,7 @@ def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = F
     """
     check_velocity_problem(lines, obs, pose, "vel_lin")
     A, b = omega_rows(lines, obs, pose)
-    omega, c1 = _lstsq(A, b, "angular-velocity")
+    omega, c1 = _lstsq_svd(A, b, "angular-velocity")
     A, b = v_rows(lines, obs, pose, omega)
     v, c2 = _lstsq(A, b, "linear-velocity")
     sol = [Velocity(omega, v)]
