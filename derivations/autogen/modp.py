@@ -12,6 +12,17 @@ def inv_mod(a: int, p: int) -> int:
     return pow(int(a) % p, p - 2, p)
 
 
+def _bring_pivot(R: np.ndarray, r: int, c: int) -> bool:
+    """Swap the first row >= ``r`` with a non-zero in column ``c`` into row ``r``; False if none."""
+    nz = np.nonzero(R[r:, c])[0]
+    if nz.size == 0:
+        return False
+    k = r + int(nz[0])
+    if k != r:
+        R[[r, k]] = R[[k, r]]
+    return True
+
+
 def rref(M: np.ndarray, p: int, ncols: int | None = None) -> tuple[np.ndarray, list[int]]:
     """Reduced row echelon form of ``M mod p``, pivoting only in the first ``ncols`` columns.
 
@@ -29,12 +40,8 @@ def rref(M: np.ndarray, p: int, ncols: int | None = None) -> tuple[np.ndarray, l
     for c in range(ncols):
         if r == m:
             break
-        nz = np.nonzero(R[r:, c])[0]
-        if nz.size == 0:
+        if not _bring_pivot(R, r, c):
             continue
-        k = r + int(nz[0])
-        if k != r:
-            R[[r, k]] = R[[k, r]]
         R[r] = (R[r] * inv_mod(R[r, c], p)) % p
         col = R[:, c].copy()
         col[r] = 0
@@ -54,12 +61,8 @@ def rank(M: np.ndarray, p: int) -> int:
     for c in range(n):
         if r == m:
             break
-        nz = np.nonzero(R[r:, c])[0]
-        if nz.size == 0:
+        if not _bring_pivot(R, r, c):
             continue
-        k = r + int(nz[0])
-        if k != r:
-            R[[r, k]] = R[[k, r]]
         inv = inv_mod(R[r, c], p)
         below = R[r + 1:, c]
         rows = np.nonzero(below)[0] + r + 1
