@@ -24,6 +24,8 @@ from eventgeom.io import (
 from eventgeom.io import ecd as ecd_mod
 from eventgeom.paths import DataNotFoundError, dataset_dir
 
+from .fuzzing import garble
+
 
 def random_events(rng: np.random.Generator, n: int, width: int = 240, height: int = 180) -> EventArray:
     """Sorted events with timestamps on the nanosecond grid (they round-trip exactly)."""
@@ -310,30 +312,8 @@ def base_file(seed: int, n: int) -> bytes:
 
 @st.composite
 def garbled(draw: st.DrawFn) -> bytes:
-    data = bytearray(base_file(draw(st.integers(0, 10**6)), draw(st.integers(0, 12))))
-    for _ in range(draw(st.integers(0, 4))):
-        op = draw(st.sampled_from(["truncate", "replace", "insert", "delete", "swap", "dup"]))
-        if not data and op != "insert":
-            continue
-        i = draw(st.integers(0, max(len(data) - 1, 0)))
-        if op == "truncate":
-            del data[i:]
-        elif op == "replace":
-            data[i] = draw(st.sampled_from(ALPHABET))
-        elif op == "insert":
-            data[i:i] = bytes(draw(st.lists(st.sampled_from(ALPHABET), min_size=1, max_size=3)))
-        elif op == "delete":
-            del data[i:i + draw(st.integers(1, 4))]
-        else:
-            lines = bytes(data).split(b"\n")
-            a = draw(st.integers(0, len(lines) - 1))
-            b = draw(st.integers(0, len(lines) - 1))
-            if op == "swap":
-                lines[a], lines[b] = lines[b], lines[a]
-            else:
-                lines.insert(a, lines[b])
-            data = bytearray(b"\n".join(lines))
-    return bytes(data)
+    base = base_file(draw(st.integers(0, 10**6)), draw(st.integers(0, 12)))
+    return draw(garble(base, ALPHABET))
 
 
 def check_against_reference(path: Path, data: bytes, size: int | None) -> None:

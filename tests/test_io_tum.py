@@ -19,6 +19,8 @@ from eventgeom import Pose
 from eventgeom.io import FormatError, read_calib, read_tum, write_tum, write_tum_poses
 from eventgeom.paths import DataNotFoundError, dataset_dir
 
+from .fuzzing import garble
+
 
 def random_trajectory(rng: np.random.Generator, n: int):
     times = np.cumsum(rng.uniform(0.001, 0.01, n)) + rng.uniform(0, 100)
@@ -194,28 +196,8 @@ def reference_calib(data: bytes) -> list[float]:
 ALPHABET = list(b"0123456789 .-+eE\n\r\tnaix,#\x0b\x00\xff")
 
 
-@st.composite
-def garbled(draw: st.DrawFn, base: bytes) -> bytes:
-    data = bytearray(base)
-    for _ in range(draw(st.integers(0, 4))):
-        op = draw(st.sampled_from(["truncate", "replace", "insert", "delete", "swap"]))
-        if not data and op != "insert":
-            continue
-        i = draw(st.integers(0, max(len(data) - 1, 0)))
-        if op == "truncate":
-            del data[i:]
-        elif op == "replace":
-            data[i] = draw(st.sampled_from(ALPHABET))
-        elif op == "insert":
-            data[i:i] = bytes(draw(st.lists(st.sampled_from(ALPHABET), min_size=1, max_size=3)))
-        elif op == "delete":
-            del data[i:i + draw(st.integers(1, 4))]
-        else:
-            lines = bytes(data).split(b"\n")
-            a, b = draw(st.integers(0, len(lines) - 1)), draw(st.integers(0, len(lines) - 1))
-            lines[a], lines[b] = lines[b], lines[a]
-            data = bytearray(b"\n".join(lines))
-    return bytes(data)
+def garbled(base: bytes) -> st.SearchStrategy[bytes]:
+    return garble(base, ALPHABET, ops=("truncate", "replace", "insert", "delete", "swap"))
 
 
 def _tum_base() -> bytes:
