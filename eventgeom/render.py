@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from ._checks import as_array
 from .camera import PinholeCamera
 from .geometry import Pose
+from .wallmap import _OffsetTrajectory
 
 __all__ = ["LABEL", "RenderParams", "TextureParams", "PlaneTexture", "EventRenderer", "build_texture",
            "cached_texture", "step_times", "smooth_trajectory", "render_trajectory", "render_events",
@@ -531,22 +532,6 @@ def smooth_trajectory(trajectory: Any, sigma: float) -> Any:
     return Trajectory(ts, P_s, rot_s.as_quat())
 
 
-class _ShiftedTrajectory:
-    """Poses ``(R, t - offset)``: the optical centre ``offset`` (camera frame, metres) from the
-    motion-capture pose, as :func:`eventgeom.wallmap.with_camera_offset` defines it."""
-
-    def __init__(self, traj: Any, offset: Array) -> None:
-        self._traj, self.offset = traj, offset
-
-    @property
-    def time_range(self) -> tuple[float, float]:
-        return self._traj.time_range
-
-    def poses_at(self, ts: Any) -> tuple[Array, Array]:
-        R, t = self._traj.poses_at(ts)
-        return R, np.asarray(t, float) - self.offset
-
-
 def render_trajectory(rec: Any, wall_plane_or_map: Any, params: RenderParams) -> Any:
     """The poses the renderer follows: the ground truth smoothed by ``params.pose_smoothing``
     (:func:`smooth_trajectory`), shifted by a camera offset if the map carries one
@@ -560,7 +545,7 @@ def render_trajectory(rec: Any, wall_plane_or_map: Any, params: RenderParams) ->
     if map_offset is not None and not np.any(offset):
         offset = as_array(map_offset, "camera_offset", (3,))
     traj = smooth_trajectory(traj, params.pose_smoothing)
-    return _ShiftedTrajectory(traj, offset) if np.any(offset) else traj
+    return _OffsetTrajectory(traj, offset) if np.any(offset) else traj
 
 
 def _check_range(rec: Any, start: float, end: float) -> tuple[float, float]:
