@@ -228,3 +228,24 @@ def test_linear_pose_is_frame_invariant_only_when_normalized():
     q1 = abs_lin(sc.lines, sc.obs, refine=False, normalize=False)[0]
     q2 = abs_lin(lines2, sc.obs, refine=False, normalize=False)[0].compose(G)
     assert rotation_error_deg(q1.R, q2.R) > 1e-3  # the reference's method depends on the world frame
+
+
+def test_cheirality_ranks_poses_with_events_in_front_first():
+    from eventgeom.solvers import abs_pol
+    from eventgeom.solvers._common import cheirality_order, front_fractions
+
+    rng = np.random.default_rng(16)
+    sc = reference_scene(rng, n_lines=8, n_samples=1, n_events=5)
+    flip = np.diag([1.0, -1.0, -1.0])  # a camera turned around: every point behind it
+    Rs = np.stack([sc.pose.R, flip @ sc.pose.R])
+    ts = np.stack([sc.pose.t, flip @ sc.pose.t])
+    np.testing.assert_allclose(front_fractions(sc.lines, sc.obs, Rs, ts), [1.0, 0.0])
+    assert cheirality_order([1.0, 0.0], [1.0, 0.0]).tolist() == [0, 1]  # in front beats cheaper
+    assert cheirality_order([1.0, 0.0], [1.0, 0.9]).tolist() == [1, 0]  # both in front: by cost
+    # three lines admit several exact poses: the first returned has every event in front
+    for seed in range(20):
+        sc = reference_scene(np.random.default_rng([16, seed]), n_lines=3, n_samples=1, n_events=4)
+        poses = abs_pol(sc.lines, sc.obs)
+        f = front_fractions(sc.lines, sc.obs, np.stack([p.R for p in poses]), np.stack([p.t for p in poses]))
+        assert f[0] == 1.0
+        assert np.all(np.diff((f < 0.5).astype(int)) >= 0)  # behind-the-camera candidates come last

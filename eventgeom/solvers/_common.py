@@ -1,7 +1,8 @@
 """Shared pieces of the solver wrappers: input checks, translation by least squares, the pose cost
 used for ranking, and the Levenberg-Marquardt pose polish.
 
-The pose cost of ``(R, t)`` on one instant's observations is::
+Candidates are ranked with most events in front of the camera first (cheirality,
+:func:`front_fractions`), then by the pose cost of ``(R, t)`` on one instant's observations::
 
     cost = sum_e dist_e(R, t)^2 + w^2 sum_s (n_s . R d_s)^2
 
@@ -25,7 +26,8 @@ from ..lines import Lines3D
 from ..observations import Observations
 
 __all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", "pose_cost", "pose_costs",
-           "pose_residuals", "pose_condition", "refine_pose", "rank_poses", "ORTH_WEIGHT"]
+           "pose_residuals", "pose_condition", "front_fractions", "cheirality_order", "refine_pose", "rank_poses",
+           "ORTH_WEIGHT"]
 
 Array = NDArray[np.float64]
 
@@ -162,6 +164,38 @@ def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight:
     orth = np.sum(obs.slice_normal[None] * a, axis=-1)
     c = np.sum(dist * dist, axis=-1) + orth_weight**2 * np.sum(orth * orth, axis=-1)
     return np.where(np.isfinite(c), c, np.inf)
+
+
+def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Array:
+    """Cheirality: fraction of events whose 3D point lies in front of the camera, per candidate.
+
+    The point of line ``l = R m + [t]x R d`` seen along bearing ``h`` is ``lambda h`` with
+    ``lambda = l . (h x a) / |h x a|^2``, ``a = R d``; it is in front when ``lambda > 0``.
+
+    Parameters
+    ----------
+    Rs : array-like, shape (K, 3, 3)
+    ts : array-like, shape (K, 3)
+
+    Returns
+    -------
+    ndarray, shape (K,)
+    """
+    Rs, ts = np.asarray(Rs, float), np.asarray(ts, float)
+    RT = np.swapaxes(Rs, 1, 2)
+    a = lines.d[obs.slice_line] @ RT
+    l = lines.m[obs.slice_line] @ RT + cross3(ts[:, None, :], a)
+    a, l = a[:, obs.event_slice], l[:, obs.event_slice]
+    ha = cross3(obs.event_bearing[None], a)
+    lam = np.sum(l * ha, axis=-1)
+    return np.mean(lam > 0, axis=-1)
+
+
+def cheirality_order(costs: Any, front: Any) -> NDArray[np.int64]:
+    """Ranking used by the pose solvers: candidates with most events in front of the camera
+    (fraction >= 0.5) first, then by cost."""
+    costs, front = np.asarray(costs, float), np.asarray(front, float)
+    return np.lexsort((costs, front < 0.5))
 
 
 def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,

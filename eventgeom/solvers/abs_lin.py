@@ -37,7 +37,17 @@ from ..errors import DegenerateError
 from ..geometry import Pose, cross3
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import ORTH_WEIGHT, SolveInfo, check_problem, pose_condition, pose_costs, refine_pose, translations_lsq
+from ._common import (
+    ORTH_WEIGHT,
+    SolveInfo,
+    check_problem,
+    cheirality_order,
+    front_fractions,
+    pose_condition,
+    pose_costs,
+    refine_pose,
+    translations_lsq,
+)
 
 __all__ = ["abs_lin", "MIN_LINES"]
 
@@ -132,14 +142,15 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
     if not np.any(np.isfinite(costs)):
         raise DegenerateError("abs_lin: the collinearity rows do not determine the translation "
                               "(lines concurrent with the camera centre?)")
-    order = np.argsort(costs, kind="stable")
+    order = cheirality_order(costs, front_fractions(lines, obs, Rs, np.nan_to_num(ts)))
     poses = [Pose._unchecked(Rs[k], ts[k]) for k in order if np.isfinite(costs[k])]
     costs = costs[order][np.isfinite(costs[order])]
     if refine:
         best = refine_pose(lines, obs, poses[0], orth_weight)
         poses[0] = best
         costs[0] = pose_costs(lines, obs, best.R[None], best.t[None], orth_weight)[0]
-        order = np.argsort(costs, kind="stable")
+        front = front_fractions(lines, obs, np.stack([p.R for p in poses]), np.stack([p.t for p in poses]))
+        order = cheirality_order(costs, front)
         poses, costs = [poses[k] for k in order], costs[order]
     if return_info:
         # the reported condition is the pose's sensitivity to the events (meaningful in every

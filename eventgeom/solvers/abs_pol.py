@@ -90,7 +90,7 @@ from ..errors import DegenerateError
 from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import ORTH_WEIGHT, SolveInfo, check_problem, refine_pose
+from ._common import ORTH_WEIGHT, SolveInfo, check_problem, cheirality_order, front_fractions, refine_pose
 
 __all__ = ["abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult"]
 
@@ -676,6 +676,9 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
     if k == 0:
         raise DegenerateError(f"{solver}: no real solution (degenerate input?)")
     Rs, ts, costs, conds = res.R[0, :k], res.t[0, :k], res.cost[0, :k], res.cond[0, :k]
+    # cheirality first (events in front of the camera), then the cost (candidates arrive by cost)
+    order = cheirality_order(costs, front_fractions(lines, obs, Rs, ts))
+    Rs, ts, costs, conds = Rs[order], ts[order], costs[order], conds[order]
     # orthonormal by construction; each pose views its own rows of these fresh arrays
     unchecked = Pose._unchecked
     poses = [unchecked(Rs[i], ts[i]) for i in range(k)]
@@ -687,7 +690,8 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         rc = np.array([pose_cost(lines, obs, p, w) for p in refined])
         allp = refined + poses[top:]
         allc = np.concatenate([rc, costs[top:]])
-        order = np.argsort(allc, kind="stable")
+        allfront = front_fractions(lines, obs, np.stack([p.R for p in allp]), np.stack([p.t for p in allp]))
+        order = cheirality_order(allc, allfront)
         kept: list[int] = []
         for i in order:  # at most 3 + k poses: drop refinements that converged to the same pose
             if all(np.linalg.norm(allp[i].R - allp[j].R) > DEDUP_TOL
