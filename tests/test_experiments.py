@@ -15,6 +15,8 @@ from eventgeom.experiments import baselines, degeneracy, figures, sweeps
 from eventgeom.geometry import rot_zyx
 from eventgeom.metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
 from eventgeom.simulate import reference_scene
+from eventgeom.solvers import pose_cost, rank_poses
+from eventgeom.solvers._common import front_fractions
 
 # a small, cheap setting: every method runs in milliseconds
 TINY = dict(n_lines=10, n_samples=4, n_events=6, max_time=0.05, pixel_noise=1.0, time_noise=1e-3)
@@ -311,7 +313,7 @@ def test_poselib_baselines_noise_free() -> None:
         cands = baselines.poselib_p3ll(sc.lines, sc.obs)
         # ranked by the event cost over all lines, the true pose (cost 0) comes first
         assert rotation_error_deg(sc.pose.R, cands[0].R) < 1e-6
-        assert baselines.pose_cost(sc.lines, sc.obs, sc.pose.R, sc.pose.t) < 1e-20
+        assert pose_cost(sc.lines, sc.obs, sc.pose, orth_weight=0.0) < 1e-20
     with pytest.raises(DegenerateError):
         baselines.poselib_p3ll(sc.lines, sc.obs, slices=[0, 0, 1])
 
@@ -324,14 +326,14 @@ def test_baselines_bad_input() -> None:
         baselines.plucker_dlt(sc.lines, None)
 
 
-def test_cheirality_ranking_prefers_poses_in_front(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_cheirality_ranking_prefers_poses_in_front() -> None:
     from eventgeom import Pose
     sc = _scene(2, n_lines=6)
-    assert baselines.front_fraction(sc.lines, sc.obs, sc.pose.R, sc.pose.t) == 1.0
     # the scene is 5-10 m deep: moving the camera 40 m forward puts every line behind it
     behind = Pose(sc.pose.R, sc.pose.t - [0.0, 0.0, 40.0])
-    assert baselines.front_fraction(sc.lines, sc.obs, behind.R, behind.t) == 0.0
-    # even with a lower event cost, the pose behind the camera ranks last (unless asked not to)
-    monkeypatch.setattr(baselines, "pose_cost", lambda lines, obs, R, t: float(t[2] > sc.pose.t[2] - 1))
-    assert baselines.rank_by_cost(sc.lines, sc.obs, [behind, sc.pose])[0] is sc.pose
-    assert baselines.rank_by_cost(sc.lines, sc.obs, [sc.pose, behind], cheirality=False)[0] is behind
+    Rs, ts = np.stack([sc.pose.R, behind.R]), np.stack([sc.pose.t, behind.t])
+    np.testing.assert_array_equal(front_fractions(sc.lines, sc.obs, Rs, ts), [1.0, 0.0])
+    # the baselines rank with the solvers' ranking: the pose behind the camera last
+    ranked, _ = rank_poses(sc.lines, sc.obs, [behind, sc.pose], orth_weight=0.0)
+    assert ranked[0] is sc.pose
+

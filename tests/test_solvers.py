@@ -241,11 +241,12 @@ def test_cheirality_ranks_poses_with_events_in_front_first():
     ts = np.stack([sc.pose.t, flip @ sc.pose.t])
     np.testing.assert_allclose(front_fractions(sc.lines, sc.obs, Rs, ts), [1.0, 0.0])
     assert cheirality_order([1.0, 0.0], [1.0, 0.0]).tolist() == [0, 1]  # in front beats cheaper
-    assert cheirality_order([1.0, 0.0], [1.0, 0.9]).tolist() == [1, 0]  # both in front: by cost
+    assert cheirality_order([1.0, 0.0], [1.0, 0.995]).tolist() == [1, 0]  # both in front: by cost
+    assert cheirality_order([1.0, 0.0], [1.0, 0.9]).tolist() == [0, 1]  # 10 % of events behind: last
     # three lines admit several exact poses: the first returned has every event in front
     for seed in range(20):
         sc = reference_scene(np.random.default_rng([16, seed]), n_lines=3, n_samples=1, n_events=4)
         poses = abs_pol(sc.lines, sc.obs)
         f = front_fractions(sc.lines, sc.obs, np.stack([p.R for p in poses]), np.stack([p.t for p in poses]))
         assert f[0] == 1.0
-        assert np.all(np.diff((f < 0.5).astype(int)) >= 0)  # behind-the-camera candidates come last
+        assert np.all(np.diff((f < 0.99).astype(int)) >= 0)  # candidates failing cheirality come last

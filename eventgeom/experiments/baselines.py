@@ -13,8 +13,9 @@ known 3D line. Every baseline here takes the same ``(lines, obs)`` pair as our p
   both endpoint distances), *not* ``max_reproj_error``; at 1 px noise a 1 px threshold keeps only
   about 8 of 20 lines, so the default here is 4 px.
 * :func:`poselib_p3ll` — the minimal solver ``poselib.p3ll`` on three slices; its up to 8 real
-  candidates are ranked by the point-to-line cost of every event in ``obs``, candidates that put
-  events behind the camera last (:func:`rank_by_cost`).
+  candidates are ranked as our solvers rank theirs (:func:`eventgeom.solvers.rank_poses` with the
+  point-to-line cost of every event in ``obs`` only): candidates that put events behind the camera
+  last, then by cost.
 * :func:`plucker_dlt` — the classical linear PnL: with ``M = [R | [t]x R]`` (3x6), the image line
   is ``n ~ M (m; d)``, so ``[n]x (L^T kron I3) vec(M) = 0`` gives three rows (rank two) per slice;
   the null vector gives ``M`` up to scale, ``R`` is its left block projected onto SO(3) and ``t``
@@ -35,8 +36,9 @@ from ..errors import DegenerateError
 from ..geometry import Pose, skew
 from ..lines import Lines3D
 from ..observations import Observations
+from ..solvers import rank_poses
 
-__all__ = ["event_segments", "pose_cost", "front_fraction", "rank_by_cost", "poselib_pnpl", "poselib_p3ll",
+__all__ = ["event_segments", "poselib_pnpl", "poselib_p3ll",
            "plucker_dlt", "poselib_available"]
 
 Array = NDArray[np.float64]
@@ -58,50 +60,6 @@ def _check(lines: Lines3D, obs: Observations) -> None:
         raise ValueError(f"obs must be an Observations, found {type(obs).__name__}")
     if obs.n_slices and obs.slice_line.max() >= len(lines):
         raise ValueError(f"obs.slice_line refers to line {obs.slice_line.max()} but lines has {len(lines)}")
-
-
-def pose_cost(lines: Lines3D, obs: Observations, R: Array, t: Array) -> float:
-    """Sum of squared point-to-line distances (normalised image units) of every event.
-
-    For event ``e`` of slice ``s`` of line ``i``: ``r_e = h_e . m_c / |m_c[:2]|`` with
-    ``m_c = R m_i + [t]x R d_i`` (all events treated at one instant, like the pose solvers).
-    """
-    d_c = lines.d @ R.T
-    m_c = lines.m @ R.T + np.cross(t, d_c)
-    m_c = m_c / np.maximum(np.linalg.norm(m_c[:, :2], axis=1), 1e-300)[:, None]
-    li = obs.slice_line[obs.event_slice]
-    r = np.einsum("ij,ij->i", obs.event_bearing, m_c[li])
-    return float(r @ r)
-
-
-def front_fraction(lines: Lines3D, obs: Observations, R: Array, t: Array) -> float:
-    """Fraction of events whose ray meets its line in front of the camera (cheirality).
-
-    For event ``h`` of line ``(d, m)`` under pose ``(R, t)`` the depth ``s`` of the ray point
-    ``s h`` closest to the camera-frame line ``P + u d_c`` (``P = R (d x m) + t``, ``d_c = R d``)
-    must be positive for the true pose. Wrong roots of the minimal problems often put lines
-    behind the camera: with 3 lines their event cost is as small as the true one's.
-    """
-    li = obs.slice_line[obs.event_slice]
-    d_c = lines.d[li] @ R.T
-    P = lines.closest_points()[li] @ R.T + t
-    h = obs.event_bearing
-    hh, hd, dd = np.sum(h * h, 1), np.sum(h * d_c, 1), np.sum(d_c * d_c, 1)
-    hP, dP = np.sum(h * P, 1), np.sum(d_c * P, 1)
-    s = (hP * dd - hd * dP) / np.maximum(hh * dd - hd**2, 1e-300)
-    return float(np.mean(s > 0)) if s.size else 1.0
-
-
-def rank_by_cost(lines: Lines3D, obs: Observations, poses: list[Pose], cheirality: bool = True) -> list[Pose]:
-    """``poses`` sorted by :func:`pose_cost` (best first); with ``cheirality``, poses that put more
-    than 1 % of the events behind the camera (:func:`front_fraction`) come after all others."""
-    costs = np.array([pose_cost(lines, obs, p.R, p.t) for p in poses])
-    if cheirality:
-        behind = np.array([front_fraction(lines, obs, p.R, p.t) < 0.99 for p in poses])
-        order = np.lexsort((costs, behind))
-    else:
-        order = np.argsort(costs, kind="stable")
-    return [poses[i] for i in order]
 
 
 def event_segments(obs: Observations, camera: PinholeCamera) -> tuple[Array, Array]:
@@ -244,7 +202,7 @@ def poselib_p3ll(lines: Lines3D, obs: Observations, slices: Any = None) -> list[
             poses.append(_to_pose(cp))
     if not poses:
         raise DegenerateError("poselib.p3ll returned no real solution")
-    return rank_by_cost(lines, obs, poses)
+    return rank_poses(lines, obs, poses, orth_weight=0.0)[0]
 
 
 def plucker_dlt(lines: Lines3D, obs: Observations, normalize: bool = True) -> list[Pose]:

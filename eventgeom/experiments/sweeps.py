@@ -274,12 +274,13 @@ def _first_lines(obs: Any, k: int = 3) -> np.ndarray:
 
 
 def _m_abs_pol_minimal(tr: _Trial) -> tuple[list[Any], float, int]:
-    from .baselines import rank_by_cost
+    from ..solvers import rank_poses
     fn = get_solver("abs_pol_minimal")
     sub = tr.obs0.subset(_first_lines(tr.obs0))
     kw = {"rng": tr.method_rng("abs_pol_minimal")} if _accepts(fn, "rng") else {}
     res, cond, n = _info_call(fn, tr.scene.lines, sub, **kw)
-    return rank_by_cost(tr.scene.lines, tr.obs0, list(res)), cond, n
+    # rank the minimal candidates over every event of the first window, as the solvers rank
+    return rank_poses(tr.scene.lines, tr.obs0, list(res), orth_weight=0.0)[0], cond, n
 
 
 def _m_pnpl(tr: _Trial) -> tuple[list[Any], float, int]:

@@ -98,7 +98,8 @@ def _event_geometry(lines: Lines3D, obs: Observations, R: Array) -> tuple[Array,
 def translation_lsq(lines: Lines3D, obs: Observations, R: Any) -> tuple[Array, float]:
     """Translation from the collinearity rows given the rotation, by linear least squares.
 
-    ``((R d) x h) . t = -h . (R m)`` for every event (all taken at one instant).
+    ``((R d) x h) . t = -h . (R m)`` for every event (all taken at one instant); the single-pose
+    form of :func:`translations_lsq`.
 
     Returns
     -------
@@ -113,18 +114,13 @@ def translation_lsq(lines: Lines3D, obs: Observations, R: Any) -> tuple[Array, f
         the camera centre, or fewer than two lines).
     """
     R = np.asarray(R, float)
-    a, b = _event_geometry(lines, obs, R)
-    es, h = obs.event_slice, obs.event_bearing
-    A = cross3(a[es], h)
-    y = -np.einsum("ei,ei->e", h, b[es])
-    # 3 unknowns: QR of the (E, 3) rows is as accurate as lstsq and cheaper
-    Qf, Rf = np.linalg.qr(A)
-    diag = np.abs(np.diag(Rf)) if Rf.shape[0] == 3 else np.zeros(3)
-    if diag.min() <= 1e-10 * max(diag.max(), 1e-300):
+    t = translations_lsq(lines, obs, R[None])[0]
+    if not np.all(np.isfinite(t)):
         raise DegenerateError("the collinearity rows do not determine the translation (rank < 3): "
                               "too few lines, or all lines concurrent")
-    t = np.linalg.solve(Rf, Qf.T @ y)
-    r = A @ t - y
+    a, b = _event_geometry(lines, obs, R)
+    es, h = obs.event_slice, obs.event_bearing
+    r = cross3(a[es], h) @ t + np.einsum("ei,ei->e", h, b[es])
     return t, float(r @ r)
 
 
@@ -192,10 +188,11 @@ def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Arra
 
 
 def cheirality_order(costs: Any, front: Any) -> NDArray[np.int64]:
-    """Ranking used by the pose solvers: candidates with most events in front of the camera
-    (fraction >= 0.5) first, then by cost."""
+    """Ranking used by the pose solvers: candidates with (nearly) every event in front of the camera
+    (fraction >= 0.99) first, then by cost. (With three lines, where several poses fit exactly,
+    0.99 picks better than a majority rule: 1.2 vs 1.6 degrees median at 1 px.)"""
     costs, front = np.asarray(costs, float), np.asarray(front, float)
-    return np.lexsort((costs, front < 0.5))
+    return np.lexsort((costs, front < 0.99))
 
 
 def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,
@@ -210,15 +207,19 @@ def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,
 
 def pose_cost(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: float = ORTH_WEIGHT) -> float:
     """The pose cost (module docstring) of ``pose`` on one instant's observations."""
-    r = pose_residuals(lines, obs, pose.R, pose.t, orth_weight)
-    return float(r @ r)
+    return float(pose_costs(lines, obs, pose.R[None], pose.t[None], orth_weight)[0])
 
 
 def rank_poses(lines: Lines3D, obs: Observations, poses: list[Pose],
                orth_weight: float = ORTH_WEIGHT) -> tuple[list[Pose], Array]:
-    """Sort ``poses`` by the pose cost, best first; returns ``(poses, costs)``."""
-    costs = np.array([pose_cost(lines, obs, p, orth_weight) for p in poses])
-    order = np.argsort(costs, kind="stable")
+    """Sort ``poses`` as the solvers do (:func:`cheirality_order`: events in front of the camera
+    first, then the pose cost); returns ``(poses, costs)``."""
+    if not poses:
+        return [], np.zeros(0)
+    Rs = np.stack([p.R for p in poses])
+    ts = np.stack([p.t for p in poses])
+    costs = pose_costs(lines, obs, Rs, ts, orth_weight)
+    order = cheirality_order(costs, front_fractions(lines, obs, Rs, ts))
     return [poses[i] for i in order], costs[order]
 
 

@@ -45,6 +45,7 @@ from ._common import (
     front_fractions,
     pose_condition,
     pose_costs,
+    rank_poses,
     refine_pose,
     translations_lsq,
 )
@@ -146,12 +147,8 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
     poses = [Pose._unchecked(Rs[k], ts[k]) for k in order if np.isfinite(costs[k])]
     costs = costs[order][np.isfinite(costs[order])]
     if refine:
-        best = refine_pose(lines, obs, poses[0], orth_weight)
-        poses[0] = best
-        costs[0] = pose_costs(lines, obs, best.R[None], best.t[None], orth_weight)[0]
-        front = front_fractions(lines, obs, np.stack([p.R for p in poses]), np.stack([p.t for p in poses]))
-        order = cheirality_order(costs, front)
-        poses, costs = [poses[k] for k in order], costs[order]
+        poses[0] = refine_pose(lines, obs, poses[0], orth_weight)
+        poses, costs = rank_poses(lines, obs, poses, orth_weight)
     if return_info:
         # the reported condition is the pose's sensitivity to the events (meaningful in every
         # degenerate configuration); the linear system's own conditioning is kept in ``detail``

@@ -90,7 +90,7 @@ from ..errors import DegenerateError
 from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import ORTH_WEIGHT, SolveInfo, check_problem, cheirality_order, front_fractions, refine_pose
+from ._common import ORTH_WEIGHT, SolveInfo, check_problem, cheirality_order, front_fractions, pose_costs, refine_pose
 
 __all__ = ["abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult"]
 
@@ -683,15 +683,11 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
     unchecked = Pose._unchecked
     poses = [unchecked(Rs[i], ts[i]) for i in range(k)]
     if refine:
-        from ._common import pose_cost
-
         top = min(3, k)
-        refined = [refine_pose(lines, obs, p, w) for p in poses[:top]]
-        rc = np.array([pose_cost(lines, obs, p, w) for p in refined])
-        allp = refined + poses[top:]
-        allc = np.concatenate([rc, costs[top:]])
-        allfront = front_fractions(lines, obs, np.stack([p.R for p in allp]), np.stack([p.t for p in allp]))
-        order = cheirality_order(allc, allfront)
+        allp = [refine_pose(lines, obs, p, w) for p in poses[:top]] + poses[top:]
+        aR, at = np.stack([p.R for p in allp]), np.stack([p.t for p in allp])
+        allc = pose_costs(lines, obs, aR, at, w)
+        order = cheirality_order(allc, front_fractions(lines, obs, aR, at))  # indices into allp (= conds)
         kept: list[int] = []
         for i in order:  # at most 3 + k poses: drop refinements that converged to the same pose
             if all(np.linalg.norm(allp[i].R - allp[j].R) > DEDUP_TOL
@@ -840,6 +836,44 @@ def _batch_arrays(lines: Lines3D, obs: Observations, slices: Any, k: int | None,
                          f"has only {len(lines)}")
     d, m, n, G, W, fres, fdof = _slice_arrays(lines, obs)
     return d[idx], m[idx], n[idx], G[idx], W[idx], _sigma2(fres[idx], fdof[idx])
+
+
+def stack_problems(problems: Any) -> tuple[Lines3D, Observations, NDArray[np.int64]]:
+    """Concatenate independent one-instant problems for the batched entry points.
+
+    Parameters
+    ----------
+    problems : sequence of (Lines3D, Observations)
+        Each with the same number of slices ``S``.
+
+    Returns
+    -------
+    lines : Lines3D
+        All lines (problem ``b``'s line indices offset by the lines before it).
+    obs : Observations
+        All slices and events, re-indexed.
+    slices : ndarray of int, shape (B, S)
+        The slice indices of each problem, to pass to :func:`abs_pol_batch` (or their first
+        three to :func:`abs_pol_minimal_batch`).
+    """
+    problems = list(problems)
+    if not problems:
+        raise ValueError("stack_problems needs at least one (lines, obs) problem")
+    counts = {obs.n_slices for _, obs in problems}
+    if len(counts) != 1:
+        raise ValueError(f"stack_problems needs problems with equal slice counts, found {sorted(counts)}")
+    line_off = np.cumsum([0] + [len(lines) for lines, _ in problems[:-1]])
+    slice_off = np.cumsum([0] + [obs.n_slices for _, obs in problems[:-1]])
+    cat = np.concatenate
+    obs = Observations(cat([o.slice_line + k for (_, o), k in zip(problems, line_off)]),
+                       cat([o.slice_time for _, o in problems]), cat([o.slice_normal for _, o in problems]),
+                       cat([o.slice_window for _, o in problems]),
+                       cat([o.event_slice + k for (_, o), k in zip(problems, slice_off)]),
+                       cat([o.event_bearing for _, o in problems]), cat([o.event_time for _, o in problems]))
+    lines = Lines3D(cat([li.d for li, _ in problems]), cat([li.m for li, _ in problems]),
+                    unit=all(li.unit for li, _ in problems))
+    S = counts.pop()
+    return lines, obs, slice_off[:, None] + np.arange(S)[None, :]
 
 
 def abs_pol_batch(lines: Lines3D, obs: Observations, slices: Any, *, rng: np.random.Generator | None = None,
