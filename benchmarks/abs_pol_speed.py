@@ -32,33 +32,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; no thread 
 
 import numpy as np  # noqa: E402
 
-from eventgeom import Lines3D, Observations  # noqa: E402
 from eventgeom.simulate import reference_scene  # noqa: E402
+from eventgeom.solvers import stack_problems  # noqa: E402
 
 ap = importlib.import_module("eventgeom.solvers.abs_pol")  # the module, not the function
 
 PROTOCOL = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
-
-
-def concat(problems: list[tuple[Lines3D, Observations]]) -> tuple[Lines3D, Observations, np.ndarray]:
-    """Concatenate one-instant problems (line indices offset) -> lines, obs, slices (B, S)."""
-    d, m, sl, nrm, es, h = [], [], [], [], [], []
-    L = S = 0
-    rows = []
-    for lines, obs in problems:
-        d.append(lines.d)
-        m.append(lines.m)
-        sl.append(obs.slice_line + L)
-        nrm.append(obs.slice_normal)
-        es.append(obs.event_slice + S)
-        h.append(obs.event_bearing)
-        rows.append(np.arange(S, S + obs.n_slices))
-        L += len(lines)
-        S += obs.n_slices
-    sl_a, es_a = np.concatenate(sl), np.concatenate(es)
-    obs = Observations(sl_a, np.zeros(S), np.concatenate(nrm), np.zeros(S, np.int64), es_a,
-                       np.concatenate(h), np.zeros(es_a.size))
-    return Lines3D(np.concatenate(d), np.concatenate(m)), obs, np.stack(rows)
 
 
 def median_us(f: Callable[[], object], repeat: int) -> tuple[float, float]:
@@ -107,9 +86,9 @@ def measure(repeat: int, batch: int, seed: int) -> dict[str, tuple[float, float]
     data3 = corem.pack(o3.slice_normal, l3.d[o3.slice_line])
     out["  core abs_pol_minimal.solve (1 instance)"] = median_us(lambda: corem.solve(data3), repeat)
     nb = max(repeat // 20, 3)
-    L, O, rows = concat(probs[:batch])
+    L, O, rows = stack_problems(probs[:batch])
     out[f"abs_pol_batch per instance (B={batch})"] = per(median_us(lambda: ap.abs_pol_batch(L, O, rows), nb), batch)
-    Lm, Om, rowsm = concat(mins[:batch])
+    Lm, Om, rowsm = stack_problems(mins[:batch])
     bm = batch * 5
     rowsm_big = np.tile(rowsm, (5, 1))
     out[f"abs_pol_minimal_batch per instance (B={bm})"] = per(median_us(

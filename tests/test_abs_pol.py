@@ -184,25 +184,10 @@ def test_batch_matches_single() -> None:
     """abs_pol_batch / abs_pol_minimal_batch on concatenated instances == single calls."""
     rng = np.random.default_rng(8)
     probs = [_instance(rng, 7, pixel_noise=0.5, n_events=5) for _ in range(6)]
-    d, m, sl, nrm, es, h, rows = [], [], [], [], [], [], []
-    L = S = 0
-    for lines, obs, _ in probs:
-        d.append(lines.d)
-        m.append(lines.m)
-        sl.append(obs.slice_line + L)
-        nrm.append(obs.slice_normal)
-        es.append(obs.event_slice + S)
-        h.append(obs.event_bearing)
-        rows.append(np.arange(S, S + obs.n_slices))
-        L += len(lines)
-        S += obs.n_slices
-    es_a = np.concatenate(es)
-    big = Observations(np.concatenate(sl), np.zeros(S), np.concatenate(nrm), np.zeros(S, int), es_a,
-                       np.concatenate(h), np.zeros(es_a.size))
-    lines_all = Lines3D(np.concatenate(d), np.concatenate(m))
-    res = ap.abs_pol_batch(lines_all, big, np.stack(rows))
+    lines_all, big, rows = ap.stack_problems([(lines, obs) for lines, obs, _ in probs])
+    res = ap.abs_pol_batch(lines_all, big, rows)
     Rb, tb, cb = res.best()
-    resm = ap.abs_pol_minimal_batch(lines_all, big, np.stack(rows)[:, :3])
+    resm = ap.abs_pol_minimal_batch(lines_all, big, rows[:, :3])
     for i, (lines, obs, _) in enumerate(probs):
         p, info = ap.abs_pol(lines, obs, return_info=True)
         assert _rad(p[0].R, Rb[i]) < 1e-10 and np.allclose(p[0].t, tb[i], atol=1e-9)
