@@ -22,14 +22,12 @@ __all__ = ["main", "build_parser", "run_demo"]
 def _solvers() -> dict[str, Callable[..., Any]]:
     from . import solvers
 
-    out: dict[str, Callable[..., Any]] = {
+    return {
         "abs_lin (linear)": lambda L, o: solvers.abs_lin(L, o, refine=False),
         "abs_lin (refined)": lambda L, o: solvers.abs_lin(L, o, refine=True),
+        "abs_pol": lambda L, o: solvers.abs_pol(L, o, refine=False),
+        "abs_pol (refined)": lambda L, o: solvers.abs_pol(L, o, refine=True),
     }
-    if hasattr(solvers, "abs_pol"):
-        out["abs_pol"] = lambda L, o: solvers.abs_pol(L, o, refine=False)
-        out["abs_pol (refined)"] = lambda L, o: solvers.abs_pol(L, o, refine=True)
-    return out
 
 
 def _timed(f: Callable[[], Any], repeat: int) -> tuple[Any, float]:

@@ -73,14 +73,13 @@ def fit_normals_svd(bearings: Any, event_slice: Any, n_slices: int) -> Array:
     # Forming sum h h' squares the conditioning (two events close together lose ~8 digits).
     # Polish: minimise |H (n + a u + b w)|^2 over (a, b), with the residuals H n, H u, H w formed
     # directly from the bearings (accurate), twice: the SVD's accuracy at the eigh's cost.
+    def acc(x: Array) -> Array:
+        return np.bincount(es, weights=x, minlength=n_slices)
+
     for _ in range(2):
         rn = np.einsum("ei,ei->e", hn, n[es])
         ru = np.einsum("ei,ei->e", hn, u[es])
         rw = np.einsum("ei,ei->e", hn, w[es])
-
-        def acc(x: Array) -> Array:
-            return np.bincount(es, weights=x, minlength=n_slices)
-
         guu, guw, gww, gu, gw = acc(ru * ru), acc(ru * rw), acc(rw * rw), acc(rn * ru), acc(rn * rw)
         det = guu * gww - guw * guw
         ok = det > 0

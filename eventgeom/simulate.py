@@ -146,11 +146,13 @@ def reference_scene(rng: np.random.Generator, n_lines: int = 6, n_samples: int =
         horizontal line, possible only without pixel noise).
     """
     _check_counts(n_lines, n_samples, n_events, max_time, pixel_noise, time_noise)
+    if plucker not in ("unit", "reference"):
+        raise ValueError(f"plucker must be 'unit' or 'reference', found {plucker!r}")
+    if normal_fit not in ("svd", "reference"):
+        raise ValueError(f"normal_fit must be 'svd' or 'reference', found {normal_fit!r}")
     cam = reference_camera()
     pose, vel, seg = _random_state(rng, cam, n_lines)
     times = np.concatenate([[0.0], np.sort(rng.uniform(0.0, max_time, n_samples - 1))])
-    if plucker not in ("unit", "reference"):
-        raise ValueError(f"plucker must be 'unit' or 'reference', found {plucker!r}")
     return scene_from_segments(rng, seg, pose, vel, times, n_events=n_events, pixel_noise=pixel_noise,
                                time_noise=time_noise, normal_fit=normal_fit, camera=cam,
                                unit_lines=plucker == "unit")
