@@ -96,10 +96,11 @@ def codegen(res: GeneratorResult) -> GeneratorResult:
         f"solve(data) -> x\n    All {res.n_solutions} complex solutions ``(..., {res.n_solutions}, {nv})``.\n"
         '"""\n'
     )
+    imports = "Template, jit" if (lin is None and extra) else "Template"
     head = (
         "from __future__ import annotations\n\n"
         "import numpy as np\n\n"
-        "from eventgeom.solvers._template import Template\n\n"
+        f"from eventgeom.solvers._template import {imports}\n\n"
         '__all__ = ["N_SOLUTIONS", "N_DATA", "UNKNOWNS", "ACTION_MONOMIAL", "BASIS", "TEMPLATE_SHAPE",\n'
         '           "OPERATION_COUNT", "pack", "coefficients", "evaluate", "solve"]\n\n'
         f"N_SOLUTIONS = {res.n_solutions}\n"
@@ -140,16 +141,29 @@ def codegen(res: GeneratorResult) -> GeneratorResult:
         )
         coef_body = "    return np.concatenate([data, data @ _COEFFICIENT_MAP.T], axis=-1)\n"
     elif extra:
+        # one compiled loop over the instances: a NumPy expression per coefficient would cost a
+        # NumPy call (~1 microsecond) each for a single instance
         coef_body = (
-            "    d = np.moveaxis(data, -1, 0)\n"
-            + "\n".join(cse_lines) + ("\n" if cse_lines else "")
-            + "    extra = np.stack([\n"
-            + "".join(f"        {e},\n" for e in extra)
-            + "    ], axis=-1)\n"
-            "    return np.concatenate([data, extra], axis=-1)\n"
+            "    data = np.asarray(data, dtype=float)\n"
+            f"    flat = np.ascontiguousarray(data.reshape(-1, {D}))\n"
+            f"    c = np.empty((flat.shape[0], {K}))\n"
+            "    _coefficients_into(flat, c)\n"
+            f"    return c.reshape(data.shape[:-1] + ({K},))\n"
+        )
+        coef_kernel = (
+            "\n\n@jit\n"
+            "def _coefficients_into(data, c):  # pragma: no cover - compiled\n"
+            f'    """Fill ``c (B, {K})`` from ``data (B, {D})``: the data, then the cse code below."""\n'
+            "    for b in range(data.shape[0]):\n"
+            "        d = data[b]\n"
+            f"        c[b, :{D}] = d\n"
+            + "".join("    " + ln + "\n" for ln in cse_lines)
+            + "".join(f"        c[b, {D + i}] = {e}\n" for i, e in enumerate(extra))
         )
     else:
         coef_body = "    return data\n"
+    if lin is not None or not extra:
+        coef_kernel = ""
     n_eq = len(res.eq_src)
     funcs = f'''
 
@@ -164,7 +178,7 @@ def coefficients(data):
     -------
     c : ndarray, shape (..., {K})
     """
-{coef_body}
+{coef_body}{coef_kernel}
 
 def evaluate(data, x):
     """Values of the equations at candidate solutions.

@@ -13,7 +13,10 @@ residual: candidates are ranked by it, never by ground truth.
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -30,6 +33,24 @@ __all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", 
            "ORTH_WEIGHT"]
 
 Array = NDArray[np.float64]
+
+def _lazy_import(name: str) -> ModuleType:
+    """Import ``name`` on first attribute access (``importlib.util.LazyLoader``): the compiled
+    kernels pull in numba, which ``import eventgeom.solvers`` should not pay for until a solver
+    runs (DESIGN.md: numpy/scipy only at import time)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.find_spec(name)
+    assert spec is not None and spec.loader is not None
+    spec.loader = importlib.util.LazyLoader(spec.loader)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+#: The compiled inner loops (:mod:`eventgeom.solvers._kernels`), imported on first use.
+_kernels = _lazy_import("eventgeom.solvers._kernels")
 
 #: Default weight of the orthogonality rows beside the per-event distances in the pose cost.
 #: The normals are fitted from the same events, so the distances alone are the maximum-likelihood
@@ -89,6 +110,14 @@ def check_problem(lines: Any, obs: Any, *, solver: str, min_lines: int,
                               f"{min_events_per_line} events each; found {n_ok}")
 
 
+def _poses_array(x: Any, shape: tuple[int, ...], name: str) -> Array:
+    """``x`` as a C-contiguous float array of shape (K, *shape) for the kernels."""
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape[1:] != shape or x.ndim != len(shape) + 1:
+        raise ValueError(f"{name} must have shape (K, {', '.join(map(str, shape))}), found {x.shape}")
+    return x
+
+
 def _event_geometry(lines: Lines3D, obs: Observations, R: Array) -> tuple[Array, Array]:
     d = lines.d[obs.slice_line]
     m = lines.m[obs.slice_line]
@@ -130,36 +159,15 @@ def translations_lsq(lines: Lines3D, obs: Observations, Rs: Any) -> Array:
     Normal equations plus one step of iterative refinement (as accurate as a QR solve here).
     Candidates whose rows do not determine ``t`` get NaN translations.
     """
-    Rs = np.asarray(Rs, float)
-    es, h = obs.event_slice, obs.event_bearing
-    RT = np.swapaxes(Rs, 1, 2)
-    a = (lines.d[obs.slice_line] @ RT)[:, es]  # (K, E, 3)
-    b = (lines.m[obs.slice_line] @ RT)[:, es]
-    A = cross3(a, h[None])
-    y = -np.sum(h[None] * b, axis=-1)  # (K, E)
-    AT = np.swapaxes(A, 1, 2)
-    G = AT @ A
-    ev = np.linalg.eigvalsh(G)
-    ok = ev[:, 0] > 1e-20 * np.maximum(ev[:, 2], 1e-300)
-    G[~ok] = np.eye(3)
-    t = np.linalg.solve(G, AT @ y[..., None])[..., 0]
-    r = y - (A @ t[..., None])[..., 0]
-    t = t + np.linalg.solve(G, AT @ r[..., None])[..., 0]  # one step of iterative refinement
-    t[~ok] = np.nan
-    return t
+    return _kernels.translations(lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing,
+                                 _poses_array(Rs, (3, 3), "Rs"))
 
 
 def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight: float = ORTH_WEIGHT) -> Array:
     """Batched pose cost of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) -> (K,) (NaN -> inf)."""
-    Rs, ts = np.asarray(Rs, float), np.asarray(ts, float)
-    RT = np.swapaxes(Rs, 1, 2)
-    a = lines.d[obs.slice_line] @ RT  # (K, S, 3)
-    l = lines.m[obs.slice_line] @ RT + cross3(ts[:, None, :], a)
-    le = l[:, obs.event_slice]
-    dist = np.sum(obs.event_bearing[None] * le, axis=-1) / np.hypot(le[..., 0], le[..., 1])
-    orth = np.sum(obs.slice_normal[None] * a, axis=-1)
-    c = np.sum(dist * dist, axis=-1) + orth_weight**2 * np.sum(orth * orth, axis=-1)
-    return np.where(np.isfinite(c), c, np.inf)
+    Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
+    return _kernels.pose_costs(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
+                               obs.event_bearing, Rs, ts, float(orth_weight) ** 2)
 
 
 def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Array:
@@ -177,14 +185,9 @@ def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Arra
     -------
     ndarray, shape (K,)
     """
-    Rs, ts = np.asarray(Rs, float), np.asarray(ts, float)
-    RT = np.swapaxes(Rs, 1, 2)
-    a = lines.d[obs.slice_line] @ RT
-    l = lines.m[obs.slice_line] @ RT + cross3(ts[:, None, :], a)
-    a, l = a[:, obs.event_slice], l[:, obs.event_slice]
-    ha = cross3(obs.event_bearing[None], a)
-    lam = np.sum(l * ha, axis=-1)
-    return np.mean(lam > 0, axis=-1)
+    Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
+    return _kernels.front_fractions(lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing,
+                                    Rs, ts)
 
 
 def cheirality_order(costs: Any, front: Any) -> NDArray[np.int64]:

@@ -10,6 +10,11 @@ the action matrix ``M`` (``M b(x) = x_a b(x)`` on the quotient basis ``b``) has 
 ``x_a b_j`` is a basis monomial and rows ``-X[red_x]`` elsewhere; its eigenvectors are ``b(x)`` at
 the solutions, so ``x_k = v[sol_num[k]] / v[sol_den]``. Optionally the real roots get guarded Newton
 steps on the original equations.
+
+Filling, solving and reading off run in compiled loops (numba, :func:`jit`); the eigen-solve of
+the action matrices is one batched ``numpy.linalg.eig`` (numba's ``eig`` rejects real matrices
+with complex eigenvalues). The generated modules compile their coefficient code with the same
+:func:`jit`.
 """
 
 from __future__ import annotations
@@ -20,7 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Template"]
+from ._kernels import jit
+
+__all__ = ["Template", "jit"]
+
 
 IntArray = NDArray[np.intp]
 
@@ -101,37 +109,24 @@ class Template:
 
     def action_matrix(self, c: NDArray[np.float64]) -> NDArray[np.float64]:
         """Action matrices ``(n, N, N)``; an instance with a singular ``C0`` gets NaN."""
-        C0, C1 = self.matrices(c)
-        try:
-            X = np.linalg.solve(C0, C1)
-        except np.linalg.LinAlgError:
-            X = np.full(C1.shape, np.nan)
-            for k in range(C0.shape[0]):  # fallback only when the batched solve hits a singular C0
-                try:
-                    X[k] = np.linalg.solve(C0[k], C1[k])
-                except np.linalg.LinAlgError:
-                    pass
-        M = np.repeat(self._M0[None], c.shape[0], axis=0)
-        M[:, self.red_rows, :] = -X[:, self.red_x, :]
-        return M
+        c = np.ascontiguousarray(c, dtype=float)
+        return _action_matrices(c, self.c0_idx, self.c0_src, self.c1_idx, self.c1_src, self.rows,
+                                self._M0, self.red_rows, self.red_x)
 
     def solve(self, data, coefficients: Callable[[NDArray[np.float64]], NDArray[np.float64]]
               ) -> NDArray[np.complex128]:
         """All solutions ``(..., N, n_unknowns)`` (complex; NaN for a singular instance)."""
         data = self.check_data(data)
         batch = data.shape[:-1]
-        c = coefficients(data.reshape(-1, self.n_data))
+        c = np.ascontiguousarray(coefficients(data.reshape(-1, self.n_data)))
         M = self.action_matrix(c)
         ok = np.isfinite(M).all(axis=(1, 2))
         if not ok.all():
             M[~ok] = 0.0
         V = np.linalg.eig(M).eigenvectors
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = V[:, self.sol_num, :] / V[:, self.sol_den, None, :]
-        x[~ok] = np.nan
-        x = np.swapaxes(x, 1, 2)
+        x = _read_solutions(V, self.sol_num, self.sol_den, ok)
         if self.newton_steps:
-            x = self.newton(c, x, self.newton_steps)
+            _newton_real_roots(c, x, self.eq_exp, self.eq_src, self.newton_steps)
         return x.reshape(batch + (self.n_solutions, self.n_unknowns))
 
     # -- equations ----------------------------------------------------------------------------------
@@ -168,34 +163,116 @@ class Template:
         return F.reshape(x.shape[:-1] + F.shape[-1:])
 
     def newton(self, c: NDArray[np.float64], x: NDArray[np.complex128], steps: int) -> NDArray[np.complex128]:
-        """``steps`` guarded Newton iterations, in real arithmetic, on the real roots (``Im x == 0``).
-
-        Only the real roots are gathered and iterated; a step is kept only where it lowers ``|F|``;
-        complex roots are returned unchanged.
-        """
-        real = np.isfinite(x).all(axis=-1) & (x.imag == 0).all(axis=-1)
-        inst, root = np.nonzero(real)
-        if inst.size == 0:
-            return x
-        FcT = self.coefficient_table(c[inst])  # (K, T, n_eq)
-        xr = x.real[inst, root][:, None, :]  # (K, 1, nv)
-        F, Jf = self.equations(FcT, xr)
-        r = np.sqrt(np.sum(F * F, axis=-1))  # |F| (as np.linalg.norm, without its overhead)
-        for step in range(steps):
-            try:
-                dx = np.linalg.solve(Jf, F[..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                dx = (np.linalg.pinv(Jf) @ F[..., None])[..., 0]
-            xn = xr - dx
-            more = step + 1 < steps
-            Fn, Jn = self.equations(FcT, xn, jacobian=more)
-            rn = np.sqrt(np.sum(Fn * Fn, axis=-1))
-            better = rn < r
-            xr = np.where(better[..., None], xn, xr)
-            if more:
-                F = np.where(better[..., None], Fn, F)
-                Jf = np.where(better[..., None, None], Jn, Jf)
-                r = np.where(better, rn, r)
-        out = x.copy()
-        out[inst, root] = xr[:, 0, :]
+        """``steps`` guarded Newton iterations, in real arithmetic, on the real roots (``Im x == 0``)
+        of ``x (n, N, nv)``: a step is kept only where it lowers ``|F|``; complex roots are
+        returned unchanged (a new array)."""
+        out = np.array(x, dtype=complex)
+        _newton_real_roots(np.ascontiguousarray(c, dtype=float), out, self.eq_exp, self.eq_src, steps)
         return out
+
+
+# ---------------------------------------------------------------------------- compiled kernels
+@jit
+def _action_matrices(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x):  # pragma: no cover
+    """``M[b] = M0`` with rows ``red_rows`` set to ``-X[red_x]``, ``X = C0^-1 C1`` (NaN if singular)."""
+    B, N = c.shape[0], M0.shape[0]
+    M = np.empty((B, N, N))
+    C0 = np.zeros(rows * rows)  # entries outside c0_idx are structural zeros: set once
+    C1 = np.zeros(rows * N)
+    for b in range(B):
+        for i in range(c0_idx.shape[0]):
+            C0[c0_idx[i]] = c[b, c0_src[i]]
+        for i in range(c1_idx.shape[0]):
+            C1[c1_idx[i]] = c[b, c1_src[i]]
+        M[b] = M0
+        try:
+            X = np.linalg.solve(C0.reshape(rows, rows), C1.reshape(rows, N))
+        except Exception:  # singular C0: this instance only
+            M[b] = np.nan
+            continue
+        for i in range(red_rows.shape[0]):
+            for j in range(N):
+                M[b, red_rows[i], j] = -X[red_x[i], j]
+    return M
+
+
+@jit
+def _read_solutions(V, sol_num, sol_den, ok):  # pragma: no cover - compiled
+    """Solutions ``x[b, k, j] = V[b, sol_num[j], k] / V[b, sol_den, k]`` (NaN where not ``ok``)."""
+    B, N = V.shape[0], V.shape[2]
+    nv = sol_num.shape[0]
+    x = np.empty((B, N, nv), dtype=np.complex128)
+    for b in range(B):
+        for k in range(N):
+            den = V[b, sol_den, k]
+            for j in range(nv):  # a zero denominator (a solution at infinity) gives NaN
+                x[b, k, j] = V[b, sol_num[j], k] / den if ok[b] and den != 0 else np.nan
+    return x
+
+
+@jit
+def _equations_at(cb, eq_exp, eq_src, x, F, J):  # pragma: no cover - compiled
+    """Equations ``F (n_eq,)`` and Jacobian ``J (n_eq, nv)`` at a real point ``x`` (coefficients ``cb``)."""
+    T, nv = eq_exp.shape
+    K = cb.shape[0]
+    F[:] = 0.0
+    J[:] = 0.0
+    for t in range(T):
+        mono = 1.0
+        for j in range(nv):
+            mono *= x[j] ** eq_exp[t, j]
+        for q in range(eq_src.shape[0]):
+            src = eq_src[q, t]
+            if src >= K:
+                continue
+            F[q] += cb[src] * mono
+            for j in range(nv):
+                e = eq_exp[t, j]
+                if e == 0:
+                    continue
+                dm = e * x[j] ** (e - 1)
+                for i in range(nv):
+                    if i != j:
+                        dm *= x[i] ** eq_exp[t, i]
+                J[q, j] += cb[src] * dm
+
+
+@jit
+def _newton_real_roots(c, x, eq_exp, eq_src, steps):  # pragma: no cover - compiled
+    """Guarded Newton steps on every finite real root of ``x (B, N, nv)``, in place."""
+    B, N, nv = x.shape
+    n_eq = eq_src.shape[0]
+    F = np.empty(n_eq)
+    J = np.empty((n_eq, nv))
+    Fn = np.empty(n_eq)
+    Jn = np.empty((n_eq, nv))
+    xr = np.empty(nv)
+    for b in range(B):
+        cb = c[b]
+        for k in range(N):
+            real = True
+            for j in range(nv):
+                v = x[b, k, j]
+                if v.imag != 0.0 or not np.isfinite(v.real):
+                    real = False
+            if not real:
+                continue
+            for j in range(nv):
+                xr[j] = x[b, k, j].real
+            _equations_at(cb, eq_exp, eq_src, xr, F, J)
+            r = np.sqrt(np.sum(F * F))
+            for _ in range(steps):
+                try:
+                    dx = np.linalg.solve(J, F)
+                except Exception:
+                    dx = np.linalg.pinv(J) @ F
+                xn = xr - dx
+                _equations_at(cb, eq_exp, eq_src, xn, Fn, Jn)
+                rn = np.sqrt(np.sum(Fn * Fn))
+                if rn < r:
+                    xr[:] = xn
+                    F[:] = Fn
+                    J[:] = Jn
+                    r = rn
+            for j in range(nv):
+                x[b, k, j] = xr[j]

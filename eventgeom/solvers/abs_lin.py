@@ -32,59 +32,24 @@ from typing import Any
 
 import numpy as np
 
-from ..constraints import collinearity_rows, orthogonality_rows
 from ..errors import DegenerateError
-from ..geometry import Pose, cross3
+from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import (
     ORTH_WEIGHT,
     SolveInfo,
+    _kernels,  # compiled, imported on first use
     check_problem,
     cheirality_order,
-    front_fractions,
     pose_condition,
-    pose_costs,
     rank_poses,
     refine_pose,
-    translations_lsq,
 )
 
 __all__ = ["abs_lin", "MIN_LINES"]
 
 MIN_LINES = 6
-_W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rotations_from_E(E: np.ndarray) -> np.ndarray:
-    """The twisted pair ``U W V'``, ``U W' V'`` (det +1), shape (2, 3, 3)."""
-    U, _, Vt = np.linalg.svd(E)
-    Rs = U @ np.stack([_W, _W.T]) @ Vt
-    return Rs * np.sign(np.linalg.det(Rs))[:, None, None]
-
-
-def _conditioning_frame(lines: Lines3D, obs: Observations) -> tuple[np.ndarray, float]:
-    """Centre ``c`` and scale ``k`` that condition the world frame (Hartley-style, for lines).
-
-    ``c`` is the least-squares meeting point of the observed lines (minimising the summed squared
-    distances to them), ``k`` the inverse RMS distance of the lines from ``c``. Both are
-    equivariant, so the solution does not depend on where the world origin is or on the unit.
-    """
-    idx = obs.lines_used
-    d = lines.d[idx] / np.linalg.norm(lines.d[idx], axis=1, keepdims=True)
-    p = lines.closest_points()[idx]
-    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
-    A, b = P.sum(0), np.einsum("lij,lj->i", P, p)
-    lam, V = np.linalg.eigh(A)  # pseudo-inverse: parallel lines leave the common direction free
-    inv = np.where(lam > 1e-12 * lam[-1], 1.0 / np.where(lam > 0, lam, 1.0), 0.0)
-    c = V @ (inv * (V.T @ b))
-    dist = np.linalg.norm(cross3(p - c, d), axis=1)
-    rms = float(np.sqrt(np.mean(dist**2)))
-    if rms <= 1e-9 * (1.0 + float(np.linalg.norm(c))):
-        raise DegenerateError("abs_lin: all lines pass through one point: the pose is not determined")
-    return c, 1.0 / rms
-
-
 def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info: bool = False,
             orth_weight: float = ORTH_WEIGHT, normalize: bool = True) -> Any:
     """Linear absolute pose (R, t) from one instant's slices and events.
@@ -122,30 +87,22 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
         parallel or concurrent lines).
     """
     check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES)
-    c, k = _conditioning_frame(lines, obs) if normalize else (np.zeros(3), 1.0)
-    lines_n = lines.translated(c).scaled(k) if normalize else lines
-    A_o = orthogonality_rows(lines_n, obs)
-    A_c = collinearity_rows(lines_n, obs)
-    M = np.zeros((A_o.shape[0] + A_c.shape[0], 18))
-    M[: A_o.shape[0], :9] = A_o
-    M[A_o.shape[0]:] = A_c
-    # QR compresses the rows (same right singular vectors), then the SVD of the 18 x 18 factor.
-    _, sv, Vt = np.linalg.svd(np.linalg.qr(M, mode="r") if M.shape[0] > 36 else M)
-    sv = np.concatenate([sv, np.zeros(18 - sv.size)])
-    cond = float(sv[0] / sv[-2]) if sv[-2] > 0 else float("inf")
-    if not np.isfinite(cond) or cond > 1e12:
+    status, Rs, ts, costs, front, sv = _kernels.abs_lin_solve(
+        lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice, obs.event_bearing,
+        obs.lines_used, bool(normalize), float(orth_weight) ** 2)
+    if status == _kernels.CONCURRENT:
+        raise DegenerateError("abs_lin: all lines pass through one point: the pose is not determined")
+    cond = float(sv[0] / sv[16]) if sv[16] > 0 else float("inf")
+    if status == _kernels.RANK_DEFICIENT:
         raise DegenerateError("abs_lin: the linear system is rank deficient (null space of "
                               "dimension > 1): lines parallel, concurrent or too few")
-    E = Vt[-1, 9:].reshape(3, 3, order="F")
-    Rs = _rotations_from_E(E)
-    ts = translations_lsq(lines_n, obs, Rs) / k - Rs @ c  # back to the given world frame
-    costs = pose_costs(lines, obs, Rs, ts, orth_weight)
-    if not np.any(np.isfinite(costs)):
+    fin = np.isfinite(costs)
+    if not fin.any():
         raise DegenerateError("abs_lin: the collinearity rows do not determine the translation "
                               "(lines concurrent with the camera centre?)")
-    order = cheirality_order(costs, front_fractions(lines, obs, Rs, np.nan_to_num(ts)))
-    poses = [Pose._unchecked(Rs[k], ts[k]) for k in order if np.isfinite(costs[k])]
-    costs = costs[order][np.isfinite(costs[order])]
+    order = [int(i) for i in cheirality_order(costs, front) if fin[i]]
+    poses = [Pose._unchecked(Rs[i], ts[i]) for i in order]
+    costs = costs[order]
     if refine:
         poses[0] = refine_pose(lines, obs, poses[0], orth_weight)
         poses, costs = rank_poses(lines, obs, poses, orth_weight)

@@ -90,7 +90,16 @@ from ..errors import DegenerateError
 from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import ORTH_WEIGHT, SolveInfo, check_problem, cheirality_order, front_fractions, pose_costs, refine_pose
+from ._common import (
+    ORTH_WEIGHT,
+    SolveInfo,
+    _kernels,  # compiled, imported on first use
+    check_problem,
+    cheirality_order,
+    front_fractions,
+    pose_costs,
+    refine_pose,
+)
 
 __all__ = ["abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult"]
 
@@ -154,8 +163,8 @@ def _frames(rng: np.random.Generator | None) -> Array:
 
 
 # ---------------------------------------------------------------------------- numeric pieces
-def _slice_arrays(lines: Lines3D, obs: Observations
-                  ) -> tuple[Array, Array, Array, Array, Array, Array, Array]:
+def _slice_arrays(lines: Lines3D, obs: Observations, pos: NDArray[np.intp] | None = None,
+                  with_sv: bool = False) -> tuple[Array, ...]:
     """Per-slice ``d, m, n`` (S, 3), the square root ``G_s`` (S, 3, 3) of the event scatter
     ``G_s' G_s = H_s = sum_e h_e h_e'`` (``G_s = diag(sqrt(eig)) U'``), and a square root ``W_s``
     (S, 3, 2) of the in-plane inverse scatter ``C_s = W_s W_s' = sum_{j=2,3} u_j u_j' / lambda_j``:
@@ -164,257 +173,19 @@ def _slice_arrays(lines: Lines3D, obs: Observations
     plane. Also per slice the total-least-squares fit residual ``sum_e (h_e . n_s)^2`` (S,) and
     its degrees of freedom ``k_s - 2`` (S,) (the event-noise estimate
     ``sigma^2 = sum residual / sum dof`` of :func:`_implausible`; ``dof + 2`` is the slice's
-    event count)."""
-    S = obs.n_slices
-    sl = obs.slice_line
-    d = lines.d[sl]
-    m = lines.m[sl]
-    n = np.asarray(obs.slice_normal, dtype=float)
-    h, es = obs.event_bearing, obs.event_slice
-    hh = h[:, :, None] * h[:, None, :]
-    idx = es[:, None] * 9 + _AR9
-    H = np.bincount(idx.ravel(), weights=hh.ravel(), minlength=9 * S).reshape(S, 3, 3)
-    ev, U = np.linalg.eigh(H)
-    Ut = np.swapaxes(U, -1, -2)
-    G = np.sqrt(np.maximum(ev, 0.0))[:, :, None] * Ut
-    top = ev[:, 1:]
-    inv = np.divide(1.0, top, out=np.zeros_like(top), where=top > 1e-12 * np.maximum(ev[:, 2:], 1e-300))
-    W = U[:, :, 1:] * np.sqrt(inv)[:, None, :]
-    resid = np.einsum("si,sij,sj->s", n, H, n)
-    dof = np.bincount(es, minlength=S) - 2.0
-    return d, m, n, G, W, resid, dof
+    event count). Then the singular values (3,) of the directions and of the normals of the slices
+    with events (for :func:`_check_geometry`; zeros unless ``with_sv``). ``pos`` (S,): the output
+    row of each slice, -1 to skip it (default: all, in order). Compiled:
+    :func:`eventgeom.solvers._kernels.pol_slice_arrays`."""
+    pos = np.arange(obs.n_slices) if pos is None else pos
+    return _kernels.pol_slice_arrays(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
+                                     obs.event_bearing, pos, with_sv)
 
 
 def _sigma2(resid: Array, dof: Array) -> Array:
     """Event-noise variance from the slices' plane-fit residuals: ``sum resid / sum dof`` over the
     last axis (normalised coordinates^2)."""
     return np.sum(resid, axis=-1) / np.maximum(np.sum(np.maximum(dof, 0.0), axis=-1), 1.0)
-
-
-_EYE = np.eye(3)
-_AR9 = np.arange(9)
-#: Levi-Civita symbol: ``(x cross y)_l = eps[l, j, k] x_j y_k``.
-_EPS = np.zeros((3, 3, 3))
-_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
-_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0
-
-
-def _solve3(M: Array, b: Array) -> Array:
-    """Solve ``M x = b`` for stacks of 3x3 systems (..., 3, 3), (..., 3) by the adjugate.
-
-    Elementwise; the fallback of :func:`_solve` when LAPACK rejects a (numerically) singular
-    system (inf/NaN solutions for that one only instead of an exception for all).
-    """
-    a, bb, c = M[..., 0, 0], M[..., 0, 1], M[..., 0, 2]
-    d, e, f = M[..., 1, 0], M[..., 1, 1], M[..., 1, 2]
-    g, h, i = M[..., 2, 0], M[..., 2, 1], M[..., 2, 2]
-    A, B_, C = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * A + bb * B_ + c * C
-    inv = np.empty(M.shape)
-    inv[..., 0, 0], inv[..., 1, 0], inv[..., 2, 0] = A, B_, C
-    inv[..., 0, 1], inv[..., 1, 1], inv[..., 2, 1] = c * h - bb * i, a * i - c * g, bb * g - a * h
-    inv[..., 0, 2], inv[..., 1, 2], inv[..., 2, 2] = bb * f - c * e, c * d - a * f, a * e - bb * d
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.sum(inv * b[..., None, :], axis=-1) / det[..., None]
-
-
-def _solve(M: Array, b: Array) -> Array:
-    """Solve ``M x = b`` for stacks of regularised 3x3 systems (..., 3, 3), (..., 3)."""
-    try:
-        return np.linalg.solve(M, b[..., None])[..., 0]
-    except np.linalg.LinAlgError:  # an exactly singular system: elementwise, inf/NaN for it only
-        return _solve3(M, b)
-
-
-#: ``[w]x.ravel() = w @ _SKEW9``.
-_SKEW9 = np.zeros((3, 9))
-_SKEW9[2, 1] = _SKEW9[0, 5] = _SKEW9[1, 6] = -1.0
-_SKEW9[1, 2] = _SKEW9[2, 3] = _SKEW9[0, 7] = 1.0
-
-
-def _skew(w: Array) -> Array:
-    """``[w]x`` (..., 3, 3) of finite float arrays (..., 3), unchecked
-    (see :func:`eventgeom.geometry.skew`)."""
-    return (w @ _SKEW9).reshape(w.shape[:-1] + (3, 3))
-
-
-def _exp(phi: Array) -> Array:
-    """Rodrigues' formula ``exp([phi]x) = cos(th) I + (sin th / th) [phi]x + (1 - cos th)/th^2 phi phi'``
-    (as :func:`eventgeom.geometry.so3_exp`, without its input conversion) in half angles,
-    ``sin th / th = 2 q cos(th/2)``, ``(1 - cos th)/th^2 = 2 q^2`` with ``q = sin(th/2) / th``
-    (``1/2`` at ``th = 0``): no cancellation and exact near zero."""
-    th2 = np.einsum("...i,...i->...", phi, phi)
-    th = np.sqrt(th2)
-    half = 0.5 * th
-    q = np.divide(np.sin(half), th, out=np.full_like(th, 0.5), where=th > 0)
-    a = (2.0 * q * np.cos(half))[..., None, None]
-    b = (2.0 * q * q)[..., None, None]
-    R = b * (phi[..., :, None] * phi[..., None, :]) + a * _skew(phi)
-    return R + (1.0 - b * th2[..., None, None]) * _EYE
-
-
-def _cayley(s: Array) -> Array:
-    """:func:`eventgeom.geometry.cayley_to_R` (same overflow-free formula) without its input
-    conversion: rotations (..., 3, 3) of finite Cayley parameters (..., 3), huge ones included."""
-    r = np.max(np.abs(s), axis=-1, keepdims=True)
-    r = np.where(r > 1.0, r, 1.0)
-    c = r * np.sqrt(np.sum((s / r) ** 2, axis=-1, keepdims=True) + (1.0 / r) ** 2)  # sqrt(1 + s's)
-    u = s / c
-    uu = np.sum(u * u, axis=-1)[..., None, None]
-    return (1.0 - 2.0 * uu) * _EYE + 2.0 * _skew(u / c) + 2.0 * u[..., :, None] * u[..., None, :]
-
-
-def _real_roots(s: Array, imag_tol: float, n_fallback: int) -> tuple[Array, Array]:
-    """Real parts (..., K, 3) and keep-mask (..., K) of complex roots (..., K, 3)."""
-    re, im = s.real, s.imag
-    with np.errstate(all="ignore"):
-        rel = np.max(np.abs(im), axis=-1) / (1.0 + np.sqrt(np.sum(re * re, axis=-1)))
-    finite = np.all(np.isfinite(re) & np.isfinite(im), axis=-1)
-    rel = np.where(finite & np.isfinite(rel), rel, np.inf)  # NaN/inf roots never pass
-    keep = rel <= imag_tol
-    none = ~np.any(keep, axis=-1)
-    if n_fallback > 0 and np.any(none):
-        order = np.argsort(rel, axis=-1)[..., :n_fallback]
-        fb = np.zeros_like(keep)
-        np.put_along_axis(fb, order, True, axis=-1)
-        keep = np.where(none[..., None], fb & np.isfinite(rel), keep)
-    return np.where(keep[..., None], re, 0.0), keep
-
-
-def _polish_matrices(n: Array, W: Array | None) -> Array:
-    """Per-slice ``P_s = [[n_s]x | n_s | W_s]`` (B, S, 3, 4 or 6): for ``a = R d_s`` the row
-    ``a' P_s`` is ``(J_s, r_s, W_s' a)`` with ``J_s = a x n_s``, ``r_s = n_s . a`` (one product for
-    the Jacobian, the residual and the variance ``|W_s' a|^2`` of :func:`_polish_rotations`)."""
-    parts = [_skew(n), n[..., :, None]]  # a' [n]x = ([n]x' a)' = (a x n)'
-    if W is not None:
-        parts.append(W)
-    return np.concatenate(parts, axis=-1)
-
-
-def _polish_rotations(R: Array, d: Array, P: Array, steps: int, weighted: bool) -> Array:
-    """Gauss-Newton on ``r_s = n_s . (R d_s)``: R (B, K, 3, 3); d (B, S, 3); P (B, S, 3, 4|6) from
-    :func:`_polish_matrices`.
-
-    With ``weighted`` the residuals are weighted by ``1 / (a' C_s a) = 1 / |W_s' a|^2``,
-    ``a = R d_s``, refreshed every step (see :func:`_slice_arrays`); padded slices (``n = 0``)
-    drop out.
-    """
-    dk = d[:, None]
-    Pk = P[:, None] if weighted else P[:, None, :, :, :4]
-    for _ in range(steps):
-        a = dk @ np.swapaxes(R, -1, -2)  # R d_s: (B, K, S, 3)
-        Z = (a[..., None, :] @ Pk)[..., 0, :]  # (J, r[, W' a]): (B, K, S, 4|6)
-        Z4 = Z[..., :4]
-        if weighted:
-            var = Z[..., 4] ** 2 + Z[..., 5] ** 2
-            wt = np.divide(1.0, var, out=np.zeros_like(var), where=var > 0)
-            wt = wt / np.maximum(np.max(wt, axis=-1, keepdims=True), 1e-300)
-            Zw = Z4 * wt[..., None]
-        else:
-            Zw = Z4
-        N = np.swapaxes(Zw, -1, -2) @ Z4  # [[J'WJ, J'Wr], ...]: (B, K, 4, 4)
-        JtJ = N[..., :3, :3]
-        tr = (JtJ[..., 0, 0] + JtJ[..., 1, 1] + JtJ[..., 2, 2])[..., None, None]
-        JtJ = JtJ + (1e-12 * tr + 1e-300) * _EYE
-        R = _exp(-_solve(JtJ, N[..., :3, 3])) @ R
-    return R
-
-
-def _translation_matrices(n: Array, G: Array, W: Array | None = None) -> Array:
-    """Per-slice ``T_s`` (B, S, 6, 13 or 15) with ``[a, b]' T_s = (rows of [G_s [a]x | G_s b]
-    (3 x 4, row-major), n_s . a[, W_s' a])`` for ``a = R d_s``, ``b = R m_s``: one product gives the
-    three collinearity rows of the slice (``G_i x a``, ``G_i . b``), its orthogonality residual
-    and, with ``W``, the square root of its variance shape (see :func:`_translations_costs`)."""
-    B, S = G.shape[:2]
-    T = np.zeros((B, S, 6, 13 if W is None else 15))
-    T4 = T[..., :12].reshape(B, S, 6, 3, 4)  # a view
-    T4[:, :, :3, :, :3] = np.einsum("bsij,ljm->bsmil", G, _EPS)  # (G_i x a)_l = eps_ljm G_ij a_m
-    T4[:, :, 3:, :, 3] = np.swapaxes(G, -1, -2)
-    T[:, :, :3, 12] = n
-    if W is not None:
-        T[:, :, :3, 13:] = W
-    return T
-
-
-def _translations_costs(R: Array, d: Array, m: Array, T: Array, w: float
-                        ) -> tuple[Array, Array, Array, Array, Array | None]:
-    """Least-squares translation, pose cost and translation condition for candidates.
-
-    Parameters
-    ----------
-    R : (B, K, 3, 3) candidate rotations
-    d, m : (B, S, 3) slice line direction and moment (zero rows = padding)
-    T : (B, S, 6, 13|15) per-slice matrices of :func:`_translation_matrices` (from the normals,
-        the square roots ``G_s`` of the event scatters, ``G_s' G_s = sum_e h_e h_e'``, and
-        optionally ``W_s``)
-    w : orthogonality weight
-
-    Returns
-    -------
-    t : (B, K, 3); cost : (B, K); cond : (B, K) (condition number of the t rows);
-    orth : (B, K, S) orthogonality residuals ``n_s . R d_s``; var : (B, K, S) their variance
-    shapes ``|W_s' R d_s|^2`` (None without ``W``)
-
-    Notes
-    -----
-    With ``l_s = R m_s + t x R d_s = b_s - [a_s]x t`` the algebraic collinearity cost is
-    ``sum_e (h_e . l_s)^2 = |G_s l_s|^2``, so the three rows ``G_s [a_s]x t = G_s b_s`` per slice
-    stand for all its events exactly. Solved by the normal equations (3x3, by their
-    eigendecomposition, which also gives the condition number) plus one step of iterative
-    refinement with the explicit rows, which recovers the accuracy of a QR solve for
-    condition numbers up to ~1e7. The distance numerators ``|G_s l_s|^2`` are the final residuals
-    of those rows.
-    """
-    B_, K = R.shape[:2]
-    S = d.shape[1]
-    Rt = np.swapaxes(R, -1, -2)
-    ab = np.concatenate([d, m], axis=-1).reshape(B_, 1, 2 * S, 3) @ Rt  # R d, R m: (B, K, 2S, 3)
-    ab = ab.reshape(B_, K, S, 1, 6)
-    X = (ab @ T[:, None])[..., 0, :]  # (B, K, S, 13)
-    Ay = X[..., :12].reshape(B_, K, 3 * S, 4)  # rows [G [a]x | G b]
-    orth = X[..., 12]
-    var = X[..., 13] ** 2 + X[..., 14] ** 2 if X.shape[-1] == 15 else None
-    N = np.swapaxes(Ay, -1, -2) @ Ay  # (B, K, 4, 4)
-    ev, V = np.linalg.eigh(N[..., :3, :3])
-    cond = np.sqrt(np.where(ev[..., 0] > 0, ev[..., -1] / np.maximum(ev[..., 0], 1e-300), np.inf))
-    # (M + reg I)^-1 = V diag(1 / (ev + reg)) V': the regularised inverse (finite t for a singular
-    # system) from the same decomposition, one LAPACK call for the condition and both solves
-    Minv = (V / (ev + (1e-14 * ev[..., -1:] + 1e-300))[..., None, :]) @ np.swapaxes(V, -1, -2)
-    t = (Minv @ N[..., :3, 3:])[..., 0]
-    v = np.empty((B_, K, 4, 1))
-    v[..., :3, 0] = -t
-    v[..., 3, 0] = 1.0
-    res = Ay @ v  # G b - G [a]x t: (B, K, 3S, 1)
-    t = t + (Minv @ (np.swapaxes(Ay, -1, -2) @ res)[..., :3, :])[..., 0]
-    v[..., :3, 0] = -t
-    gl = (Ay @ v).reshape(B_, K, S, 3)  # G_s l_s
-    num = np.sum(gl * gl, axis=-1)
-    a0, a1, a2 = ab[..., 0, 0], ab[..., 0, 1], ab[..., 0, 2]
-    t0, t1, t2 = t[..., 0, None], t[..., 1, None], t[..., 2, None]
-    l0 = ab[..., 0, 3] + (t1 * a2 - t2 * a1)
-    l1 = ab[..., 0, 4] + (t2 * a0 - t0 * a2)
-    den = l0 * l0 + l1 * l1
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dist2 = np.where(den > 0, num / den, np.where(num > 0, np.inf, 0.0))
-    cost = np.sum(dist2, axis=-1) + w * w * np.sum(orth * orth, axis=-1)
-    return t, cost, cond, orth, var
-
-
-def _dedup(R: Array, keep: Array, cost: Array, tol: float) -> Array:
-    """Mask (..., K) dropping candidates within ``tol`` (Frobenius) of a better kept one.
-
-    For rotations ``|R_i - R_j|_F^2 = 6 - 2 <R_i, R_j>``.
-    """
-    Rf = R.reshape(R.shape[:-2] + (9,))
-    d2 = 6.0 - 2.0 * (Rf @ np.swapaxes(Rf, -1, -2))  # (..., K, K)
-    close = d2 < tol * tol
-    c = np.where(keep, cost, np.inf)
-    K = c.shape[-1]
-    idx = np.arange(K)
-    better = (c[..., None, :] < c[..., :, None]) | (
-        (c[..., None, :] == c[..., :, None]) & (idx[None, :] < idx[:, None]))
-    dup = np.any(close & better & keep[..., None, :], axis=-1)
-    return keep & ~dup
 
 
 # ---------------------------------------------------------------------------- the engine
@@ -462,27 +233,6 @@ def _roots(core: ModuleType, n: Array, d: Array, Qs: Array) -> Array:
         return np.asarray(core.solve(core.pack(nq, dq)))
 
 
-def _rotations(s: Array, Qs: Array, imag_tol: float, n_fallback: int) -> tuple[Array, Array]:
-    """Rotations (B, F*N, 3, 3) and keep-mask of roots ``s`` (B, F, N, 3) solved in frames ``Qs``."""
-    B, F, N = s.shape[:3]
-    sr, keep = _real_roots(s.reshape(B, F * N, 3), imag_tol, n_fallback)
-    R = _cayley(sr).reshape(B, F, N, 3, 3) @ Qs[None, :, None]
-    R = R.reshape(B, F * N, 3, 3)
-    return np.where(keep[..., None, None], R, _EYE), keep
-
-
-def _compress(R: Array, keep: Array) -> tuple[Array, Array]:
-    """Move the kept candidates first and drop the columns no instance keeps."""
-    cnt = np.count_nonzero(keep, axis=-1)
-    K = max(int(cnt.max(initial=0)), 1)
-    if R.shape[0] == 1:  # one instance: a plain gather of the kept columns
-        idx = np.flatnonzero(keep[0]) if cnt[0] else np.zeros(1, np.intp)
-        return R[:, idx], keep[:, idx]
-    order = np.argsort(~keep, axis=-1, kind="stable")[:, :K]
-    rows = np.arange(R.shape[0])[:, None]
-    return R[rows, order], keep[rows, order]
-
-
 def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float, frames: Array,
             imag_tol: float, polish_steps: int, W: Array | None = None, weighted: bool = False,
             sig2: Array | None = None, n_fallback: int = 3) -> BatchResult:
@@ -493,65 +243,48 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     the normal covariance shapes ``C_s = W_s W_s'`` (weights of the polish when ``weighted``);
     ``sig2`` (B,): event noise variance estimate; with both, a best candidate whose orthogonality
     residuals are implausibly large for that noise triggers the second pass too (verification,
-    module docstring step 2).
+    module docstring step 2). Steps 3-6 run in the compiled
+    :func:`eventgeom.solvers._kernels.pol_candidates`.
     """
     core = _core(core_name)
-    B = d.shape[0]
+    B, S = d.shape[:2]
     weighted = weighted and W is not None
-    P = _polish_matrices(n, W if weighted else None) if polish_steps else None
-    verify = W is not None and sig2 is not None
-    T = _translation_matrices(n, G, W if verify else None)
+    Wk = np.zeros((B, S, 3, 2)) if W is None else np.ascontiguousarray(W, dtype=float)
+
+    def candidates(s: Array, idx: NDArray[np.intp] | None, Qs: Array) -> tuple[BatchResult, Array, Array]:
+        sub = (lambda x: x) if idx is None else (lambda x: x[idx])
+        R, t, cost, valid, cond, n_real, orth, var = _kernels.pol_candidates(
+            s, Qs, sub(d), sub(m), sub(n), sub(G), sub(Wk), w * w, imag_tol, n_fallback, polish_steps,
+            weighted, DEDUP_TOL)
+        K = max(int(valid.sum(axis=1).max(initial=0)), 1)
+        res = BatchResult(R[:, :K], t[:, :K], cost[:, :K], valid[:, :K], cond[:, :K], n_real,
+                          np.zeros(R.shape[0], bool))
+        return res, orth, var
+
     s = _roots(core, n, d, frames[:1])  # (B, 1, N, 3)
     mag = np.sqrt(np.sum(s.real**2 + s.imag**2, axis=-1))
     bad = np.any(~np.isfinite(mag) | (mag > LARGE_ROOT), axis=(1, 2))
-    R, keep = _rotations(s, frames[:1], imag_tol, n_fallback)
-
-    def sub(x: Array | None, idx: NDArray[np.int64] | None) -> Array | None:
-        return x if (x is None or idx is None) else x[idx]
-
-    parts: list[tuple[NDArray[np.int64], BatchResult]] = []
-    if not bad.any():  # the common case: every instance solved in the main frame
-        good, gi = np.arange(B), None
-    else:
-        good = np.flatnonzero(~bad)
-        gi = good
-    if good.size:
-        r1, orth, var = _candidates(sub(R, gi), sub(keep, gi), sub(d, gi), sub(m, gi), sub(P, gi),
-                                    sub(T, gi), w, polish_steps, weighted, bad[good])
-        if verify:
-            sus = _implausible(r1, orth, var, sub(n, gi), sig2[good])
-            if np.any(sus):
-                bad[good[sus]] = True
-                r1 = _rows(r1, ~sus)
-                good = good[~sus]
-        if good.size:
-            parts.append((good, r1))
-    if not parts or parts[0][0].size < B:
-        # second pass only for the instances that need it, finished separately so that the others
-        # do not carry its 4x wider candidate arrays
-        redo = np.flatnonzero(bad)
-        s2 = _roots(core, n[redo], d[redo], frames[1:])  # (b, 3, N, 3)
-        R2, keep2 = _rotations(s2, frames[1:], imag_tol, n_fallback)
-        R2 = np.concatenate([R[redo], R2], axis=1)
-        keep2 = np.concatenate([keep[redo], keep2], axis=1)
-        parts.append((redo, _candidates(R2, keep2, d[redo], m[redo], sub(P, redo), T[redo], w,
-                                        polish_steps, weighted, bad[redo])[0]))
-    if len(parts) == 1 and parts[0][0].size == B:
-        return parts[0][1]
-    K = max(r.R.shape[1] for _, r in parts)
-    out = BatchResult(np.broadcast_to(_EYE, (B, K, 3, 3)).copy(), np.zeros((B, K, 3)),
+    res, orth, var = candidates(s, None, frames[:1])
+    if W is not None and sig2 is not None:
+        bad |= _implausible(res, orth, var, n, sig2)
+    if not bad.any():
+        return res
+    # second pass for the instances that need it: the main frame's roots plus three more frames
+    redo = np.flatnonzero(bad)
+    s2 = np.concatenate([s[redo], _roots(core, n[redo], d[redo], frames[1:])], axis=1)
+    r2, _, _ = candidates(s2, redo, frames)
+    K = max(res.R.shape[1], r2.R.shape[1])
+    out = BatchResult(np.broadcast_to(np.eye(3), (B, K, 3, 3)).copy(), np.zeros((B, K, 3)),
                       np.full((B, K), np.inf), np.zeros((B, K), bool), np.full((B, K), np.inf),
-                      np.zeros(B, np.int64), bad)
-    for idx, r in parts:
-        k = r.R.shape[1]
-        out.R[idx, :k], out.t[idx, :k], out.cost[idx, :k] = r.R, r.t, r.cost
-        out.valid[idx, :k], out.cond[idx, :k], out.n_real[idx] = r.valid, r.cond, r.n_real
+                      res.n_real.copy(), bad)
+    k1 = res.R.shape[1]
+    keep = ~bad
+    out.R[keep, :k1], out.t[keep, :k1], out.cost[keep, :k1] = res.R[keep], res.t[keep], res.cost[keep]
+    out.valid[keep, :k1], out.cond[keep, :k1] = res.valid[keep], res.cond[keep]
+    k2 = r2.R.shape[1]
+    out.R[redo, :k2], out.t[redo, :k2], out.cost[redo, :k2] = r2.R, r2.t, r2.cost
+    out.valid[redo, :k2], out.cond[redo, :k2], out.n_real[redo] = r2.valid, r2.cond, r2.n_real
     return out
-
-
-def _rows(r: BatchResult, mask: NDArray[np.bool_]) -> BatchResult:
-    return BatchResult(r.R[mask], r.t[mask], r.cost[mask], r.valid[mask], r.cond[mask], r.n_real[mask],
-                       r.second_pass[mask])
 
 
 def _implausible(r: BatchResult, orth: Array, var: Array, n: Array, sig2: Array) -> NDArray[np.bool_]:
@@ -569,93 +302,20 @@ def _implausible(r: BatchResult, orth: Array, var: Array, n: Array, sig2: Array)
     return ~r.valid[:, 0] | ~(chi2 <= CHI2_REDO)
 
 
-def _candidates(R: Array, keep: Array, d: Array, m: Array, P: Array | None, T: Array, w: float,
-                polish_steps: int, weighted: bool, second: NDArray[np.bool_]
-                ) -> tuple[BatchResult, Array, Array | None]:
-    """Polish, translation, cost, merging of duplicates and ranking of candidates R (B, K, 3, 3).
-
-    Also the best candidate's orthogonality residuals and variance shapes (B, S) (see
-    :func:`_translations_costs`; for :func:`_implausible`)."""
-    R, keep = _compress(R, keep)
-    ok = np.isfinite(R.reshape(R.shape[:-2] + (9,)).sum(axis=-1))
-    if not ok.all():
-        keep = keep & ok
-        R = np.where(ok[..., None, None], R, _EYE)
-    B, K = keep.shape
-    nk = int(np.count_nonzero(keep))
-    if B > 1 and nk < 0.75 * keep.size:
-        # ragged batch (instances with fewer real roots than the widest one): polish and solve only
-        # the kept candidates, each as its own instance, and scatter them back
-        bi, ki = np.nonzero(keep)
-        Rk = R[bi, ki][:, None]
-        if polish_steps:
-            Rk = _polish_rotations(Rk, d[bi], P[bi], polish_steps, weighted)
-        tk, ck, dk, ok_, vk = _translations_costs(Rk, d[bi], m[bi], T[bi], w)
-        R = R.copy()
-        R[bi, ki] = Rk[:, 0]
-        t = np.zeros((B, K, 3))
-        t[bi, ki] = tk[:, 0]
-        cost = np.full((B, K), np.inf)
-        cost[bi, ki] = ck[:, 0]
-        cond = np.full((B, K), np.inf)
-        cond[bi, ki] = dk[:, 0]
-        orth = np.zeros((B, K, d.shape[1]))
-        orth[bi, ki] = ok_[:, 0]
-        var = None
-        if vk is not None:
-            var = np.zeros((B, K, d.shape[1]))
-            var[bi, ki] = vk[:, 0]
-        ok = np.isfinite(R.reshape(R.shape[:-2] + (9,)).sum(axis=-1))
-        if not ok.all():
-            keep = keep & ok
-            R = np.where(ok[..., None, None], R, _EYE)
-    else:
-        if polish_steps:
-            R = _polish_rotations(R, d, P, polish_steps, weighted)
-            ok = np.isfinite(R.reshape(R.shape[:-2] + (9,)).sum(axis=-1))
-            if not ok.all():
-                keep = keep & ok
-                R = np.where(ok[..., None, None], R, _EYE)
-        t, cost, cond, orth, var = _translations_costs(R, d, m, T, w)
-    keep = keep & np.isfinite(cost)
-    n_real = np.count_nonzero(keep, axis=-1)
-    cost = np.where(keep, cost, np.inf)
-    keep = _dedup(R, keep, cost, DEDUP_TOL)
-    cost = np.where(keep, cost, np.inf)
-    order = np.argsort(cost, axis=-1, kind="stable")
-    if R.shape[0] == 1:
-        o = order[0]
-        res = BatchResult(R[:, o], t[:, o], cost[:, o], keep[:, o], cond[:, o], n_real.astype(np.int64),
-                          second)
-    else:
-        rows = np.arange(R.shape[0])[:, None]
-        res = BatchResult(R[rows, order], t[rows, order], cost[rows, order], keep[rows, order],
-                          cond[rows, order], n_real.astype(np.int64), second)
-    rows0 = np.arange(R.shape[0])
-    best = order[:, 0]
-    return res, orth[rows0, best], (None if var is None else var[rows0, best])
-
-
 # ---------------------------------------------------------------------------- checks
-def _check_geometry(d: Array, n: Array, dof: Array, solver: str) -> None:
-    """Rotation: at least 3 distinct, not all parallel line directions ``d`` (S, 3) (the rotation
-    about d is free otherwise). Translation: the collinearity rows of one line all point along its
-    event-plane normal (noise-free), so a line gives one equation in ``t``: the normals ``n``
-    (S, 3) of the slices with events (``dof + 2`` events, :func:`_slice_arrays`) must span R^3."""
-    has_ev = dof > -2.0
-    both = bool(has_ev.all()) and d.shape[0] >= 3
-    if both:  # one batched SVD for both checks
-        sv_d, sv_n = np.linalg.svd(np.stack([d, n]), compute_uv=False)
-    else:
-        sv_d = np.linalg.svd(d, compute_uv=False)
-    if sv_d.size < 2 or sv_d[1] <= 1e-9 * sv_d[0]:
+def _check_geometry(sv_d: Array, sv_n: Array, dof: Array, solver: str) -> None:
+    """Rotation: at least 3 distinct, not all parallel line directions ``d`` (the rotation about d
+    is free otherwise). Translation: the collinearity rows of one line all point along its
+    event-plane normal (noise-free), so a line gives one equation in ``t``: the normals ``n`` of
+    the slices with events must span R^3. ``sv_d``, ``sv_n`` (3,): singular values of the slices'
+    directions and of those normals (zero padded; :func:`eventgeom.solvers._kernels.pol_slice_arrays`);
+    ``dof + 2`` the slices' event counts."""
+    if sv_d[1] <= 1e-9 * sv_d[0]:
         raise DegenerateError(f"{solver}: all line directions are parallel; the rotation about them "
                               "is not determined")
-    if not both:
-        if not np.any(has_ev):
-            raise DegenerateError(f"{solver}: no events; the translation needs collinearity rows")
-        sv_n = np.linalg.svd(n[has_ev], compute_uv=False)
-    if sv_n.size < 3 or sv_n[2] <= 1e-9 * sv_n[0]:
+    if not np.any(dof > -2.0):
+        raise DegenerateError(f"{solver}: no events; the translation needs collinearity rows")
+    if sv_n[2] <= 1e-9 * sv_n[0]:
         raise DegenerateError(f"{solver}: the collinearity rows give fewer than 3 independent "
                               "equations in t (each line gives one: need >= 3 lines with events whose "
                               "event planes are not all through one direction)")
@@ -766,8 +426,8 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
     (ties). Four or more lines in general position determine it.
     """
     _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
-    d, m, n, G, W, fres, fdof = _slice_arrays(lines, obs)
-    _check_geometry(d, n, fdof, "abs_pol")
+    d, m, n, G, W, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
+    _check_geometry(sv_d, sv_n, fdof, "abs_pol")
     res = _engine("abs_pol", d[None], m[None], n[None], G[None], w=orth_weight,
                   frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps,
                   W=W[None], weighted=weighted, sig2=_sigma2(fres, fdof)[None])
@@ -810,8 +470,8 @@ def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, ret
     if obs.n_slices != 3 or len(set(obs.slice_line.tolist())) != 3:
         raise DegenerateError("abs_pol_minimal needs exactly 3 slices of 3 distinct lines; found "
                               f"{obs.n_slices} slices of {np.unique(obs.slice_line).size} lines")
-    d, m, n, G, _, _, fdof = _slice_arrays(lines, obs)
-    _check_geometry(d, n, fdof, "abs_pol_minimal")
+    d, m, n, G, _, _, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
+    _check_geometry(sv_d, sv_n, fdof, "abs_pol_minimal")
     res = _engine("abs_pol_minimal", d[None], m[None], n[None], G[None], w=orth_weight,
                   frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps)
     return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol_minimal",
@@ -834,7 +494,12 @@ def _batch_arrays(lines: Lines3D, obs: Observations, slices: Any, k: int | None,
     if obs.n_slices and obs.slice_line.max() >= len(lines):
         raise ValueError(f"{solver}: obs.slice_line refers to line {int(obs.slice_line.max())} but lines "
                          f"has only {len(lines)}")
-    d, m, n, G, W, fres, fdof = _slice_arrays(lines, obs)
+    # only the slices some instance uses (a RANSAC samples a few of many), with their events
+    used, inv = np.unique(idx, return_inverse=True)
+    pos = np.full(obs.n_slices, -1)
+    pos[used] = np.arange(used.size)
+    d, m, n, G, W, fres, fdof = _slice_arrays(lines, obs, pos)[:7]
+    idx = inv.reshape(idx.shape)
     return d[idx], m[idx], n[idx], G[idx], W[idx], _sigma2(fres[idx], fdof[idx])
 
 

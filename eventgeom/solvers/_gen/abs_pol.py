@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from eventgeom.solvers._template import Template
+from eventgeom.solvers._template import Template, jit
 
 __all__ = ["N_SOLUTIONS", "N_DATA", "UNKNOWNS", "ACTION_MONOMIAL", "BASIS", "TEMPLATE_SHAPE",
            "OPERATION_COUNT", "pack", "coefficients", "evaluate", "solve"]
@@ -356,50 +356,59 @@ def coefficients(data):
     -------
     c : ndarray, shape (..., 95)
     """
-    d = np.moveaxis(data, -1, 0)
-    extra = np.stack([
-        2*d[0],
-        3*d[1],
-        d[10] + 2*d[3],
-        3*d[2],
-        2*d[11] + 2*d[4],
-        d[13] + d[20],
-        d[19] + 2*d[5],
-        d[14] + d[21],
-        3*d[6],
-        2*d[15] + 2*d[7],
-        d[16] + d[30],
-        2*d[23] + 2*d[8],
-        d[17] + d[24] + d[36],
-        d[25] + d[41],
-        d[45] + 2*d[9],
-        d[18] + d[46],
-        d[26] + d[47],
-        3*d[12],
-        2*d[27],
-        d[11] + d[4],
-        2*d[13] + 2*d[20],
-        3*d[28],
-        2*d[29] + d[34],
-        d[15] + d[7],
-        2*d[16] + 2*d[30],
-        3*d[31],
-        2*d[32] + 2*d[37],
-        d[38] + d[42],
-        2*d[33] + d[49],
-        d[39] + d[50],
-        2*d[14] + 2*d[21],
-        3*d[22],
-        3*d[35],
-        2*d[40],
-        d[23] + d[8],
-        d[32] + d[37],
-        2*d[25] + 2*d[41],
-        2*d[38] + 2*d[42],
-        3*d[43],
-        2*d[44] + d[52],
-    ], axis=-1)
-    return np.concatenate([data, extra], axis=-1)
+    data = np.asarray(data, dtype=float)
+    flat = np.ascontiguousarray(data.reshape(-1, 55))
+    c = np.empty((flat.shape[0], 95))
+    _coefficients_into(flat, c)
+    return c.reshape(data.shape[:-1] + (95,))
+
+
+@jit
+def _coefficients_into(data, c):  # pragma: no cover - compiled
+    """Fill ``c (B, 95)`` from ``data (B, 55)``: the data, then the cse code below."""
+    for b in range(data.shape[0]):
+        d = data[b]
+        c[b, :55] = d
+        c[b, 55] = 2*d[0]
+        c[b, 56] = 3*d[1]
+        c[b, 57] = d[10] + 2*d[3]
+        c[b, 58] = 3*d[2]
+        c[b, 59] = 2*d[11] + 2*d[4]
+        c[b, 60] = d[13] + d[20]
+        c[b, 61] = d[19] + 2*d[5]
+        c[b, 62] = d[14] + d[21]
+        c[b, 63] = 3*d[6]
+        c[b, 64] = 2*d[15] + 2*d[7]
+        c[b, 65] = d[16] + d[30]
+        c[b, 66] = 2*d[23] + 2*d[8]
+        c[b, 67] = d[17] + d[24] + d[36]
+        c[b, 68] = d[25] + d[41]
+        c[b, 69] = d[45] + 2*d[9]
+        c[b, 70] = d[18] + d[46]
+        c[b, 71] = d[26] + d[47]
+        c[b, 72] = 3*d[12]
+        c[b, 73] = 2*d[27]
+        c[b, 74] = d[11] + d[4]
+        c[b, 75] = 2*d[13] + 2*d[20]
+        c[b, 76] = 3*d[28]
+        c[b, 77] = 2*d[29] + d[34]
+        c[b, 78] = d[15] + d[7]
+        c[b, 79] = 2*d[16] + 2*d[30]
+        c[b, 80] = 3*d[31]
+        c[b, 81] = 2*d[32] + 2*d[37]
+        c[b, 82] = d[38] + d[42]
+        c[b, 83] = 2*d[33] + d[49]
+        c[b, 84] = d[39] + d[50]
+        c[b, 85] = 2*d[14] + 2*d[21]
+        c[b, 86] = 3*d[22]
+        c[b, 87] = 3*d[35]
+        c[b, 88] = 2*d[40]
+        c[b, 89] = d[23] + d[8]
+        c[b, 90] = d[32] + d[37]
+        c[b, 91] = 2*d[25] + 2*d[41]
+        c[b, 92] = 2*d[38] + 2*d[42]
+        c[b, 93] = 3*d[43]
+        c[b, 94] = 2*d[44] + d[52]
 
 
 def evaluate(data, x):

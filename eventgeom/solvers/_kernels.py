@@ -1,0 +1,684 @@
+"""Compiled kernels (numba) of the pose solvers' inner loops: one implementation each.
+
+The solver modules and :mod:`._common` keep the checks, the errors and the documentation; the
+arithmetic over events, slices and candidates lives here, written as plain loops and compiled by
+numba (``cache=True``: compiled once per machine, then loaded from ``__pycache__``). Setting the
+environment variable ``NUMBA_DISABLE_JIT=1`` runs the same functions as Python (slow; for
+debugging). Arguments are the raw arrays of the data model:
+
+* ``D, Mo`` (L, 3): line directions and moments (:class:`~eventgeom.Lines3D` ``d``, ``m``);
+* ``sl`` (S,): slice -> line; ``n`` (S, 3): event-plane normals;
+* ``es`` (E,): event -> slice; ``h`` (E, 3): event bearings;
+* ``Rs`` (K, 3, 3), ``ts`` (K, 3): candidate poses (``X_c = R X_w + t``).
+
+Why compiled: on this project's 2-core machine a numpy call costs 1-3 microseconds whatever its
+size, and the linear pose method needs about 40 of them on a few dozen numbers; the loops below do
+the same work in a few microseconds (``benchmarks/solvers.py``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+__all__ = ["jit", "pose_costs", "front_fractions", "translations", "conditioning_frame", "abs_lin_solve"]
+
+
+def jit(fn: Callable) -> Callable:
+    """Compile ``fn`` with numba: float errors as NumPy's (inf/NaN, no exceptions), machine code
+    cached on disk beside its source file (not for code executed from a string, e.g. a freshly
+    generated module under test, which is compiled in memory)."""
+    return njit(cache=os.path.isfile(fn.__code__.co_filename), nogil=True, error_model="numpy")(fn)
+
+
+@jit
+def eigh3(A):  # pragma: no cover - compiled
+    """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations.
+
+    Returns ``(w, V)``: eigenvalues ascending (3,) and orthonormal eigenvectors as columns (3, 3),
+    like ``numpy.linalg.eigh`` (to rounding; an eigenvector's sign may differ). Accurate to a few
+    ulps of the largest eigenvalue (Jacobi is as accurate as LAPACK here) and, without a LAPACK
+    call, ~10x faster for one small matrix.
+    """
+    a = A.copy()
+    V = np.eye(3)
+    for _ in range(50):
+        off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
+        scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
+        if off <= 1e-36 * scale or off == 0.0:
+            break
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            apq = a[p, q]
+            if apq == 0.0:
+                continue
+            theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+            t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+            c = 1.0 / np.sqrt(t * t + 1.0)
+            s = t * c
+            for k in range(3):  # a <- J' a J on columns p, q, then rows
+                akp, akq = a[k, p], a[k, q]
+                a[k, p] = c * akp - s * akq
+                a[k, q] = s * akp + c * akq
+            for k in range(3):
+                apk, aqk = a[p, k], a[q, k]
+                a[p, k] = c * apk - s * aqk
+                a[q, k] = s * apk + c * aqk
+            for k in range(3):
+                vkp, vkq = V[k, p], V[k, q]
+                V[k, p] = c * vkp - s * vkq
+                V[k, q] = s * vkp + c * vkq
+    w = np.array([a[0, 0], a[1, 1], a[2, 2]])
+    order = np.argsort(w)
+    return w[order], V[:, order].copy()
+
+
+#: ``abs_lin_solve`` status codes (the wrapper turns them into errors).
+OK, CONCURRENT, RANK_DEFICIENT = 0, 1, 2
+
+
+@jit
+def pose_costs(D, Mo, sl, n, es, h, Rs, ts, w2):  # pragma: no cover - compiled
+    """Pose cost ``sum_e dist_e^2 + w2 sum_s (n_s . R d_s)^2`` of each candidate (K,); NaN -> inf."""
+    K, S, E = Rs.shape[0], sl.shape[0], es.shape[0]
+    out = np.empty(K)
+    a = np.empty((S, 3))
+    l = np.empty((S, 3))
+    for k in range(K):
+        R, t = Rs[k], ts[k]
+        orth = 0.0
+        for s in range(S):
+            d, m = D[sl[s]], Mo[sl[s]]
+            for i in range(3):
+                a[s, i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
+                l[s, i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+            l[s, 0] += t[1] * a[s, 2] - t[2] * a[s, 1]
+            l[s, 1] += t[2] * a[s, 0] - t[0] * a[s, 2]
+            l[s, 2] += t[0] * a[s, 1] - t[1] * a[s, 0]
+            r = n[s, 0] * a[s, 0] + n[s, 1] * a[s, 1] + n[s, 2] * a[s, 2]
+            orth += r * r
+        dist = 0.0
+        for e in range(E):
+            s = es[e]
+            num = h[e, 0] * l[s, 0] + h[e, 1] * l[s, 1] + h[e, 2] * l[s, 2]
+            dist += num * num / (l[s, 0] * l[s, 0] + l[s, 1] * l[s, 1])
+        c = dist + w2 * orth
+        out[k] = c if np.isfinite(c) else np.inf
+    return out
+
+
+@jit
+def front_fractions(D, Mo, sl, es, h, Rs, ts):  # pragma: no cover - compiled
+    """Fraction of events in front of the camera per candidate (K,): ``l . (h x a) > 0``."""
+    K, S, E = Rs.shape[0], sl.shape[0], es.shape[0]
+    out = np.empty(K)
+    a = np.empty((S, 3))
+    l = np.empty((S, 3))
+    for k in range(K):
+        R, t = Rs[k], ts[k]
+        for s in range(S):
+            d, m = D[sl[s]], Mo[sl[s]]
+            for i in range(3):
+                a[s, i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
+                l[s, i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+            l[s, 0] += t[1] * a[s, 2] - t[2] * a[s, 1]
+            l[s, 1] += t[2] * a[s, 0] - t[0] * a[s, 2]
+            l[s, 2] += t[0] * a[s, 1] - t[1] * a[s, 0]
+        front = 0
+        for e in range(E):
+            s = es[e]
+            x0 = h[e, 1] * a[s, 2] - h[e, 2] * a[s, 1]
+            x1 = h[e, 2] * a[s, 0] - h[e, 0] * a[s, 2]
+            x2 = h[e, 0] * a[s, 1] - h[e, 1] * a[s, 0]
+            if l[s, 0] * x0 + l[s, 1] * x1 + l[s, 2] * x2 > 0.0:
+                front += 1
+        out[k] = front / E if E else np.nan
+    return out
+
+
+@jit
+def translations(D, Mo, sl, es, h, Rs):  # pragma: no cover - compiled
+    """Least-squares ``t`` (K, 3) of the collinearity rows ``((R d) x h) . t = -h . (R m)``.
+
+    Normal equations solved through their eigendecomposition (which also gives the rank test:
+    smallest eigenvalue <= 1e-20 x largest -> NaN) plus one step of iterative refinement.
+    """
+    K, S, E = Rs.shape[0], sl.shape[0], es.shape[0]
+    out = np.empty((K, 3))
+    a = np.empty((S, 3))
+    b = np.empty((S, 3))
+    A = np.empty((E, 3))
+    y = np.empty(E)
+    for k in range(K):
+        R = Rs[k]
+        for s in range(S):
+            d, m = D[sl[s]], Mo[sl[s]]
+            for i in range(3):
+                a[s, i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
+                b[s, i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+        G = np.zeros((3, 3))
+        g = np.zeros(3)
+        for e in range(E):
+            s = es[e]
+            A[e, 0] = a[s, 1] * h[e, 2] - a[s, 2] * h[e, 1]
+            A[e, 1] = a[s, 2] * h[e, 0] - a[s, 0] * h[e, 2]
+            A[e, 2] = a[s, 0] * h[e, 1] - a[s, 1] * h[e, 0]
+            y[e] = -(h[e, 0] * b[s, 0] + h[e, 1] * b[s, 1] + h[e, 2] * b[s, 2])
+            for i in range(3):
+                g[i] += A[e, i] * y[e]
+                for j in range(i, 3):
+                    G[i, j] += A[e, i] * A[e, j]
+        G[1, 0], G[2, 0], G[2, 1] = G[0, 1], G[0, 2], G[1, 2]
+        ev, V = eigh3(G)
+        if not (ev[0] > 1e-20 * max(ev[2], 1e-300)):
+            out[k] = np.nan
+            continue
+        Ginv = (V / ev) @ V.T
+        t = Ginv @ g
+        r = np.zeros(3)  # one step of iterative refinement: t += G^-1 A' (y - A t)
+        for e in range(E):
+            res = y[e] - (A[e, 0] * t[0] + A[e, 1] * t[1] + A[e, 2] * t[2])
+            for i in range(3):
+                r[i] += A[e, i] * res
+        out[k] = t + Ginv @ r
+    return out
+
+
+@jit
+def conditioning_frame(D, Mo, lines):  # pragma: no cover - compiled
+    """Least-squares meeting point ``c`` of the given lines and their RMS distance from it.
+
+    ``c`` minimises ``sum_l dist(c, line_l)^2`` (pseudo-inverse: parallel lines leave their common
+    direction free). Returns ``(c (3,), rms)``.
+    """
+    A = np.zeros((3, 3))
+    bvec = np.zeros(3)
+    L = lines.shape[0]
+    P = np.empty((L, 3))
+    U = np.empty((L, 3))
+    for j in range(L):
+        d, m = D[lines[j]], Mo[lines[j]]
+        dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        nd = np.sqrt(dd)
+        u = d / nd
+        p0 = (d[1] * m[2] - d[2] * m[1]) / dd  # closest point to the origin, d x m / |d|^2
+        p1 = (d[2] * m[0] - d[0] * m[2]) / dd
+        p2 = (d[0] * m[1] - d[1] * m[0]) / dd
+        P[j, 0], P[j, 1], P[j, 2] = p0, p1, p2
+        U[j] = u
+        for r in range(3):
+            for c in range(3):
+                Prc = (1.0 if r == c else 0.0) - u[r] * u[c]
+                A[r, c] += Prc
+                bvec[r] += Prc * P[j, c]
+    lam, V = eigh3(A)
+    Vb = V.T @ bvec
+    for i in range(3):
+        Vb[i] = Vb[i] / lam[i] if lam[i] > 1e-12 * lam[2] and lam[i] > 0 else 0.0
+    cpt = V @ Vb
+    acc = 0.0
+    for j in range(L):
+        q0, q1, q2 = P[j, 0] - cpt[0], P[j, 1] - cpt[1], P[j, 2] - cpt[2]
+        u = U[j]
+        x0 = q1 * u[2] - q2 * u[1]
+        x1 = q2 * u[0] - q0 * u[2]
+        x2 = q0 * u[1] - q1 * u[0]
+        acc += x0 * x0 + x1 * x1 + x2 * x2
+    return cpt, np.sqrt(acc / L)
+
+
+_W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+@jit
+def abs_lin_solve(D, Mo, sl, n, es, h, lines, normalize, w2):  # pragma: no cover - compiled
+    """The linear pose method of :func:`eventgeom.solvers.abs_lin` (without the polish).
+
+    Returns ``(status, Rs (2, 3, 3), ts (2, 3), costs (2,), front (2,), sv (18,))``: the twisted
+    pair of ``E`` from the null vector of ``M [vec R; vec E] = 0`` (built in the conditioned frame
+    when ``normalize``), their least-squares translations in the given frame, pose costs, front
+    fractions and the singular values of ``M`` (zero padded). ``status``: ``OK``,
+    ``CONCURRENT`` (all lines through one point) or ``RANK_DEFICIENT`` (condition > 1e12).
+    """
+    S, E = sl.shape[0], es.shape[0]
+    Rs = np.zeros((2, 3, 3))
+    ts = np.zeros((2, 3))
+    costs = np.full(2, np.inf)
+    front = np.zeros(2)
+    sv = np.zeros(18)
+    c = np.zeros(3)
+    k = 1.0
+    Mn = Mo
+    if normalize:
+        c, rms = conditioning_frame(D, Mo, lines)
+        if rms <= 1e-9 * (1.0 + np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])):
+            return CONCURRENT, Rs, ts, costs, front, sv
+        k = 1.0 / rms
+        Mn = np.empty_like(Mo)  # moments in the conditioned frame: k (m - c x d)
+        for j in range(Mo.shape[0]):
+            d = D[j]
+            Mn[j, 0] = k * (Mo[j, 0] - (c[1] * d[2] - c[2] * d[1]))
+            Mn[j, 1] = k * (Mo[j, 1] - (c[2] * d[0] - c[0] * d[2]))
+            Mn[j, 2] = k * (Mo[j, 2] - (c[0] * d[1] - c[1] * d[0]))
+    # rows (d (x) n) and [m (x) h, d (x) h]: entry 3 j + i multiplies R_ij / E_ij (column-major vec)
+    M = np.zeros((S + E, 18))
+    for s in range(S):
+        d = D[sl[s]]
+        for j in range(3):
+            for i in range(3):
+                M[s, 3 * j + i] = d[j] * n[s, i]
+    for e in range(E):
+        d, m = D[sl[es[e]]], Mn[sl[es[e]]]
+        for j in range(3):
+            for i in range(3):
+                M[S + e, 3 * j + i] = m[j] * h[e, i]
+                M[S + e, 9 + 3 * j + i] = d[j] * h[e, i]
+    if S + E > 36:  # QR compresses the rows (same right singular vectors)
+        M = np.ascontiguousarray(np.linalg.qr(M)[1])
+    _, s_, Vt = np.linalg.svd(M)
+    sv[: s_.shape[0]] = s_
+    if not (sv[16] > 0 and sv[0] / sv[16] <= 1e12):
+        return RANK_DEFICIENT, Rs, ts, costs, front, sv
+    Emat = np.empty((3, 3))
+    for j in range(3):
+        for i in range(3):
+            Emat[i, j] = Vt[17, 9 + 3 * j + i]
+    U, _, Vt3 = np.linalg.svd(Emat)
+    for q in range(2):
+        Wq = _W if q == 0 else _W.T.copy()
+        R = U @ Wq @ Vt3
+        if np.linalg.det(R) < 0:
+            R = -R
+        Rs[q] = R
+    tn = translations(D, Mn, sl, es, h, Rs)
+    for q in range(2):  # back to the given frame: t = t_n / k - R c
+        ts[q] = tn[q] / k - Rs[q] @ c
+    costs = pose_costs(D, Mo, sl, n, es, h, Rs, ts, w2)
+    for q in range(2):  # a pose without translation (rows of rank < 3) has cost inf; zero its t
+        if not (np.isfinite(ts[q, 0]) and np.isfinite(ts[q, 1]) and np.isfinite(ts[q, 2])):
+            ts[q] = 0.0
+    front = front_fractions(D, Mo, sl, es, h, Rs, ts)
+    return OK, Rs, ts, costs, front, sv
+
+
+# ---------------------------------------------------------------------------- abs_pol candidates
+@jit
+def _solve3(A, b):  # pragma: no cover - compiled
+    """``A x = b`` for one 3x3 system by the adjugate (inf/NaN when singular)."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    x = np.empty(3)
+    x[0] = (c00 * b[0] + (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) * b[1]
+            + (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) * b[2]) / det
+    x[1] = (c01 * b[0] + (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) * b[1]
+            + (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) * b[2]) / det
+    x[2] = (c02 * b[0] + (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) * b[1]
+            + (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * b[2]) / det
+    return x
+
+
+@jit
+def _exp_left(phi, R):  # pragma: no cover - compiled
+    """``exp([phi]x) R`` (Rodrigues in half angles: exact near zero)."""
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    th = np.sqrt(th2)
+    q = np.sin(0.5 * th) / th if th > 0 else 0.5
+    a = 2.0 * q * np.cos(0.5 * th)
+    b = 2.0 * q * q
+    E = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = b * phi[i] * phi[j] + (1.0 - b * th2 if i == j else 0.0)
+    E[0, 1] -= a * phi[2]
+    E[1, 0] += a * phi[2]
+    E[0, 2] += a * phi[1]
+    E[2, 0] -= a * phi[1]
+    E[1, 2] -= a * phi[0]
+    E[2, 1] += a * phi[0]
+    return E @ R
+
+
+@jit
+def _cayley_R(s):  # pragma: no cover - compiled
+    """Rotation of finite Cayley parameters ``s`` (3,), huge ones included (no overflow)."""
+    r = max(abs(s[0]), abs(s[1]), abs(s[2]), 1.0)
+    c = r * np.sqrt((s[0] / r) ** 2 + (s[1] / r) ** 2 + (s[2] / r) ** 2 + (1.0 / r) ** 2)  # sqrt(1 + s's)
+    u = s / c
+    v = u / c
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    R = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = 2.0 * u[i] * u[j] + (1.0 - 2.0 * uu if i == j else 0.0)
+    R[0, 1] -= 2.0 * v[2]
+    R[1, 0] += 2.0 * v[2]
+    R[0, 2] += 2.0 * v[1]
+    R[2, 0] -= 2.0 * v[1]
+    R[1, 2] -= 2.0 * v[0]
+    R[2, 1] += 2.0 * v[0]
+    return R
+
+
+@jit
+def _polish(R, d, n, W, steps, weighted):  # pragma: no cover - compiled
+    """Gauss-Newton on ``r_s = n_s . (R d_s)`` (weights ``1 / |W_s' R d_s|^2`` when ``weighted``),
+    update ``R <- exp(-[delta]x) R``; slices with ``n_s = 0`` (padding) drop out."""
+    S = d.shape[0]
+    wt = np.empty(S)
+    J = np.empty((S, 3))
+    r = np.empty(S)
+    for _ in range(steps):
+        wmax = 0.0
+        for s in range(S):
+            a0 = R[0, 0] * d[s, 0] + R[0, 1] * d[s, 1] + R[0, 2] * d[s, 2]
+            a1 = R[1, 0] * d[s, 0] + R[1, 1] * d[s, 1] + R[1, 2] * d[s, 2]
+            a2 = R[2, 0] * d[s, 0] + R[2, 1] * d[s, 1] + R[2, 2] * d[s, 2]
+            J[s, 0] = a1 * n[s, 2] - a2 * n[s, 1]  # a x n
+            J[s, 1] = a2 * n[s, 0] - a0 * n[s, 2]
+            J[s, 2] = a0 * n[s, 1] - a1 * n[s, 0]
+            r[s] = a0 * n[s, 0] + a1 * n[s, 1] + a2 * n[s, 2]
+            if weighted:
+                v0 = W[s, 0, 0] * a0 + W[s, 1, 0] * a1 + W[s, 2, 0] * a2
+                v1 = W[s, 0, 1] * a0 + W[s, 1, 1] * a1 + W[s, 2, 1] * a2
+                var = v0 * v0 + v1 * v1
+                wt[s] = 1.0 / var if var > 0 else 0.0
+                wmax = max(wmax, wt[s])
+            else:
+                wt[s] = 1.0
+        if weighted:
+            wmax = max(wmax, 1e-300)
+            for s in range(S):
+                wt[s] /= wmax
+        N = np.zeros((3, 3))
+        g = np.zeros(3)
+        for s in range(S):
+            for i in range(3):
+                g[i] += wt[s] * J[s, i] * r[s]
+                for j in range(3):
+                    N[i, j] += wt[s] * J[s, i] * J[s, j]
+        reg = 1e-12 * (N[0, 0] + N[1, 1] + N[2, 2]) + 1e-300
+        for i in range(3):
+            N[i, i] += reg
+        R = _exp_left(-_solve3(N, g), R)
+    return R
+
+
+@jit
+def _eigvalsh3(A):  # pragma: no cover - compiled
+    """Eigenvalues (ascending) of a symmetric 3x3 matrix (closed form, Smith 1961)."""
+    p1 = A[0, 1] ** 2 + A[0, 2] ** 2 + A[1, 2] ** 2
+    q = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
+    p2 = (A[0, 0] - q) ** 2 + (A[1, 1] - q) ** 2 + (A[2, 2] - q) ** 2 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    out = np.empty(3)
+    if p == 0.0:
+        out[:] = q
+        return out
+    B = (A - q * np.eye(3)) / p
+    detB = (B[0, 0] * (B[1, 1] * B[2, 2] - B[1, 2] * B[2, 1]) - B[0, 1] * (B[1, 0] * B[2, 2] - B[1, 2] * B[2, 0])
+            + B[0, 2] * (B[1, 0] * B[2, 1] - B[1, 1] * B[2, 0]))
+    rr = min(max(detB / 2.0, -1.0), 1.0)
+    phi = np.arccos(rr) / 3.0
+    e2 = q + 2.0 * p * np.cos(phi)
+    e0 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    out[0], out[1], out[2] = e0, 3.0 * q - e0 - e2, e2
+    return out
+
+
+@jit
+def _translation_cost(R, d, m, n, G, W, w2, out_orth, out_var):  # pragma: no cover - compiled
+    """Least-squares ``t``, pose cost and condition of the ``t`` rows for one candidate ``R``.
+
+    The three rows ``G_s [a_s]x t = G_s b_s`` per slice (``a = R d_s``, ``b = R m_s``, ``G_s' G_s``
+    the slice's event scatter) stand exactly for all its events' collinearity rows. Normal
+    equations with a tiny Tikhonov term (finite ``t`` for a singular system) and one step of
+    iterative refinement. Fills ``out_orth`` (``n_s . a_s``) and ``out_var`` (``|W_s' a_s|^2``).
+    """
+    S = d.shape[0]
+    A = np.empty((S, 3, 3))  # rows G_s_i x a (so that row . t = G_s_i . (a x t))
+    y = np.empty((S, 3))  # G_s b
+    a = np.empty((S, 3))
+    b = np.empty((S, 3))
+    N = np.zeros((3, 3))
+    g = np.zeros(3)
+    for s in range(S):
+        for i in range(3):
+            a[s, i] = R[i, 0] * d[s, 0] + R[i, 1] * d[s, 1] + R[i, 2] * d[s, 2]
+            b[s, i] = R[i, 0] * m[s, 0] + R[i, 1] * m[s, 1] + R[i, 2] * m[s, 2]
+        for i in range(3):
+            Gi = G[s, i]
+            A[s, i, 0] = Gi[1] * a[s, 2] - Gi[2] * a[s, 1]
+            A[s, i, 1] = Gi[2] * a[s, 0] - Gi[0] * a[s, 2]
+            A[s, i, 2] = Gi[0] * a[s, 1] - Gi[1] * a[s, 0]
+            y[s, i] = Gi[0] * b[s, 0] + Gi[1] * b[s, 1] + Gi[2] * b[s, 2]
+            for j in range(3):
+                g[j] += A[s, i, j] * y[s, i]
+                for k in range(3):
+                    N[j, k] += A[s, i, j] * A[s, i, k]
+        out_orth[s] = n[s, 0] * a[s, 0] + n[s, 1] * a[s, 1] + n[s, 2] * a[s, 2]
+        v0 = W[s, 0, 0] * a[s, 0] + W[s, 1, 0] * a[s, 1] + W[s, 2, 0] * a[s, 2]
+        v1 = W[s, 0, 1] * a[s, 0] + W[s, 1, 1] * a[s, 1] + W[s, 2, 1] * a[s, 2]
+        out_var[s] = v0 * v0 + v1 * v1
+    ev = _eigvalsh3(N)
+    cond = np.sqrt(ev[2] / ev[0]) if ev[0] > 0 else np.inf
+    Nr = N.copy()
+    reg = 1e-14 * max(ev[2], 0.0) + 1e-300
+    for i in range(3):
+        Nr[i, i] += reg
+    t = _solve3(Nr, g)
+    res = np.zeros(3)  # one step of iterative refinement with the explicit rows
+    for s in range(S):
+        for i in range(3):
+            e = y[s, i] - (A[s, i, 0] * t[0] + A[s, i, 1] * t[1] + A[s, i, 2] * t[2])
+            for j in range(3):
+                res[j] += A[s, i, j] * e
+    t = t + _solve3(Nr, res)
+    cost = 0.0
+    for s in range(S):
+        num = 0.0
+        for i in range(3):
+            e = y[s, i] - (A[s, i, 0] * t[0] + A[s, i, 1] * t[1] + A[s, i, 2] * t[2])  # G_s . l_s
+            num += e * e
+        l0 = b[s, 0] + (t[1] * a[s, 2] - t[2] * a[s, 1])
+        l1 = b[s, 1] + (t[2] * a[s, 0] - t[0] * a[s, 2])
+        den = l0 * l0 + l1 * l1
+        cost += num / den if den > 0 else (np.inf if num > 0 else 0.0)
+        cost += w2 * out_orth[s] * out_orth[s]
+    return t, cost, cond
+
+
+@jit
+def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polish_steps, weighted,
+                   dedup_tol):  # pragma: no cover - compiled
+    """Candidates of the polynomial pose solvers from the complex Cayley roots of each frame.
+
+    Parameters
+    ----------
+    roots : complex (B, F, N, 3)
+        Roots of ``R Q_f'`` in frames ``frames`` (F, 3, 3).
+    d, m, n : (B, S, 3); G : (B, S, 3, 3); W : (B, S, 3, 2)
+        Slice directions, moments, normals (zero rows pad), scatter roots, normal covariance roots.
+
+    Returns
+    -------
+    R (B, F N, 3, 3), t (B, F N, 3), cost (B, F N), valid (B, F N), cond (B, F N), n_real (B,),
+    orth (B, S), var (B, S)
+        Best first by cost, valid first; ``orth``, ``var`` of the best candidate. See
+        :mod:`eventgeom.solvers.abs_pol` (steps 3-6 of its pipeline).
+    """
+    B, F, N = roots.shape[0], roots.shape[1], roots.shape[2]
+    S = d.shape[1]
+    K = F * N
+    R_out = np.zeros((B, K, 3, 3))
+    t_out = np.zeros((B, K, 3))
+    c_out = np.full((B, K), np.inf)
+    v_out = np.zeros((B, K), dtype=np.bool_)
+    k_out = np.full((B, K), np.inf)
+    n_real = np.zeros(B, dtype=np.int64)
+    orth_out = np.zeros((B, S))
+    var_out = np.zeros((B, S))
+    Rk = np.empty((K, 3, 3))
+    tk = np.empty((K, 3))
+    ck = np.empty(K)
+    condk = np.empty(K)
+    keep = np.empty(K, dtype=np.bool_)
+    rel = np.empty(K)
+    orth = np.empty((K, S))
+    var = np.empty((K, S))
+    sr = np.empty(3)
+    for bi in range(B):
+        # 3. real roots: relative imaginary part <= imag_tol, else the n_fallback most real ones
+        nkeep = 0
+        for f in range(F):
+            for j in range(N):
+                q = f * N + j
+                im, re2 = 0.0, 0.0
+                fin = True
+                for i in range(3):
+                    z = roots[bi, f, j, i]
+                    fin = fin and np.isfinite(z.real) and np.isfinite(z.imag)
+                    im = max(im, abs(z.imag))
+                    re2 += z.real * z.real
+                rel[q] = im / (1.0 + np.sqrt(re2)) if fin else np.inf
+                if not np.isfinite(rel[q]):
+                    rel[q] = np.inf
+                keep[q] = rel[q] <= imag_tol
+                if keep[q]:
+                    nkeep += 1
+        if nkeep == 0 and n_fallback > 0:
+            order = np.argsort(rel, kind="mergesort")
+            for q in order[:n_fallback]:
+                keep[q] = np.isfinite(rel[q])
+        # rotation, polish, translation and cost of every kept root
+        for q in range(K):
+            ck[q] = np.inf
+            condk[q] = np.inf
+            tk[q] = 0.0
+            if not keep[q]:
+                Rk[q] = np.eye(3)
+                continue
+            f, j = q // N, q % N
+            for i in range(3):
+                sr[i] = roots[bi, f, j, i].real
+            R = _cayley_R(sr) @ frames[f]
+            if polish_steps > 0:
+                R = _polish(R, d[bi], n[bi], W[bi], polish_steps, weighted)
+            if not np.all(np.isfinite(R)):
+                keep[q] = False
+                Rk[q] = np.eye(3)
+                continue
+            Rk[q] = R
+            t, c, cd = _translation_cost(R, d[bi], m[bi], n[bi], G[bi], W[bi], w2, orth[q], var[q])
+            tk[q], ck[q], condk[q] = t, c, cd
+            keep[q] = np.isfinite(c)
+            if not keep[q]:
+                ck[q] = np.inf
+        cnt = 0
+        for q in range(K):
+            if keep[q]:
+                cnt += 1
+        n_real[bi] = cnt
+        # merge duplicates: drop a candidate within dedup_tol of a better kept one
+        order = np.argsort(ck, kind="mergesort")
+        dup = np.zeros(K, dtype=np.bool_)
+        for ii in range(K):
+            qi = order[ii]
+            if not keep[qi]:
+                continue
+            for jj in range(ii):
+                qj = order[jj]
+                if not keep[qj]:
+                    continue
+                d2 = 0.0
+                for r_ in range(3):
+                    for c_ in range(3):
+                        dd = Rk[qi, r_, c_] - Rk[qj, r_, c_]
+                        d2 += dd * dd
+                if d2 < dedup_tol * dedup_tol:
+                    dup[qi] = True
+                    break
+        pos = 0
+        for ii in range(K):
+            q = order[ii]
+            if keep[q] and not dup[q]:
+                R_out[bi, pos], t_out[bi, pos], c_out[bi, pos] = Rk[q], tk[q], ck[q]
+                v_out[bi, pos], k_out[bi, pos] = True, condk[q]
+                if pos == 0:
+                    orth_out[bi], var_out[bi] = orth[q], var[q]
+                pos += 1
+        for ii in range(pos, K):
+            R_out[bi, ii] = np.eye(3)
+    return R_out, t_out, c_out, v_out, k_out, n_real, orth_out, var_out
+
+
+@jit
+def pol_slice_arrays(D, Mo, sl, n, es, h, pos, with_sv):  # pragma: no cover - compiled
+    """Per-slice arrays of the polynomial solvers (see ``abs_pol._slice_arrays``).
+
+    ``pos`` (S_all,): the output row of each input slice, -1 to skip it (a batch that uses a few of
+    many slices); ``S = pos.max() + 1`` rows. Returns ``d, m, n`` (S, 3), ``G`` (S, 3, 3), ``W``
+    (S, 3, 2), plane-fit residuals (S,), degrees of freedom (S,) and, if ``with_sv`` (else zeros),
+    the singular values of the directions ``d`` (3,) and of the normals of the slices with events
+    (3,; zero padded).
+    """
+    S = 0
+    for i in range(pos.shape[0]):
+        S = max(S, pos[i] + 1)
+    d = np.empty((S, 3))
+    m = np.empty((S, 3))
+    nn = np.empty((S, 3))
+    H = np.zeros((S, 3, 3))
+    cnt = np.zeros(S)
+    for i in range(pos.shape[0]):
+        s = pos[i]
+        if s >= 0:
+            d[s], m[s], nn[s] = D[sl[i]], Mo[sl[i]], n[i]
+    for e in range(es.shape[0]):
+        s = pos[es[e]]
+        if s < 0:
+            continue
+        cnt[s] += 1.0
+        for i in range(3):
+            for j in range(3):
+                H[s, i, j] += h[e, i] * h[e, j]
+    G = np.empty((S, 3, 3))
+    W = np.zeros((S, 3, 2))
+    resid = np.empty(S)
+    n_ev = 0
+    for s in range(S):
+        ev, U = eigh3(H[s])
+        for i in range(3):
+            r = np.sqrt(max(ev[i], 0.0))
+            for j in range(3):
+                G[s, i, j] = r * U[j, i]
+        for q in range(2):
+            lam = ev[q + 1]
+            inv = 1.0 / lam if lam > 1e-12 * max(ev[2], 1e-300) else 0.0
+            for j in range(3):
+                W[s, j, q] = U[j, q + 1] * np.sqrt(inv)
+        acc = 0.0
+        for i in range(3):
+            for j in range(3):
+                acc += nn[s, i] * H[s, i, j] * nn[s, j]
+        resid[s] = acc
+        if cnt[s] > 0:
+            n_ev += 1
+    n_with = np.empty((n_ev, 3))
+    q = 0
+    for s in range(S):
+        if cnt[s] > 0:
+            n_with[q] = nn[s]
+            q += 1
+    sv_d = np.zeros(3)
+    sv_n = np.zeros(3)
+    if with_sv and S > 0:
+        x = np.linalg.svd(d, full_matrices=False)[1]
+        sv_d[: x.shape[0]] = x
+    if with_sv and n_ev > 0:
+        x = np.linalg.svd(n_with, full_matrices=False)[1]
+        sv_n[: x.shape[0]] = x
+    return d, m, nn, G, W, resid, cnt - 2.0, sv_d, sv_n
