@@ -81,10 +81,13 @@ def measure(repeat: int, batch: int, seed: int) -> dict[str, tuple[float, float]
     core, corem = ap._core("abs_pol"), ap._core("abs_pol_minimal")
     lines, obs = probs[0]
     data = core.pack(obs.slice_normal, lines.d[obs.slice_line])
-    out["  core abs_pol.solve (1 instance)"] = median_us(lambda: core.solve(data), repeat)
+    out["  core abs_pol.solve (1 instance, all roots)"] = median_us(lambda: core.solve(data), repeat)
+    out["  core abs_pol.solve (1 instance, real roots)"] = median_us(lambda: core.solve(data, ap.IMAG_TOL), repeat)
     l3, o3 = mins[0]
     data3 = corem.pack(o3.slice_normal, l3.d[o3.slice_line])
-    out["  core abs_pol_minimal.solve (1 instance)"] = median_us(lambda: corem.solve(data3), repeat)
+    out["  core abs_pol_minimal.solve (1 instance, all roots)"] = median_us(lambda: corem.solve(data3), repeat)
+    out["  core abs_pol_minimal.solve (1 instance, real roots)"] = median_us(lambda: corem.solve(data3, ap.IMAG_TOL),
+                                                                            repeat)
     nb = max(repeat // 20, 3)
     L, O, rows = stack_problems(probs[:batch])
     out[f"abs_pol_batch per instance (B={batch})"] = per(median_us(lambda: ap.abs_pol_batch(L, O, rows), nb), batch)
@@ -95,11 +98,12 @@ def measure(repeat: int, batch: int, seed: int) -> dict[str, tuple[float, float]
         lambda: ap.abs_pol_minimal_batch(Lm, Om, rowsm_big), nb), bm)
     datab = core.pack(np.stack([o.slice_normal for _, o in probs[:batch]]),
                       np.stack([li.d[o.slice_line] for li, o in probs[:batch]]))
-    out[f"  core abs_pol.solve per instance (B={batch})"] = per(median_us(lambda: core.solve(datab), nb), batch)
+    out[f"  core abs_pol.solve per instance (B={batch}, real roots)"] = per(
+        median_us(lambda: core.solve(datab, ap.IMAG_TOL), nb), batch)
     data3b = corem.pack(np.stack([o.slice_normal for _, o in mins[:batch]] * 5),
                         np.stack([li.d[o.slice_line] for li, o in mins[:batch]] * 5))
-    out[f"  core abs_pol_minimal.solve per instance (B={bm})"] = per(median_us(lambda: corem.solve(data3b), nb),
-                                                                     bm)
+    out[f"  core abs_pol_minimal.solve per instance (B={bm}, real roots)"] = per(
+        median_us(lambda: corem.solve(data3b, ap.IMAG_TOL), nb), bm)
     return out
 
 
@@ -127,13 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nabs_pol speed (median us; best of {args.rounds} rounds; numpy {np.__version__}; "
           f"load average {load:.1f} on {os.cpu_count()} cores)")
-    print(f"{'entry':52s} {'wall us':>10s} {'cpu us':>10s} {'target':>8s} {'ok':>4s}")
+    print(f"{'entry':60s} {'wall us':>10s} {'cpu us':>10s} {'target':>8s} {'ok':>4s}")
     ok_all = True
     for k, (v, c) in best.items():
         tgt = target_of(k)
         ok = "" if tgt is None else ("yes" if v <= tgt else "NO")
         ok_all &= ok != "NO"
-        print(f"{k:52s} {v:10.1f} {c:10.1f} {'' if tgt is None else f'{tgt:.0f}':>8s} {ok:>4s}")
+        print(f"{k:60s} {v:10.1f} {c:10.1f} {'' if tgt is None else f'{tgt:.0f}':>8s} {ok:>4s}")
     return 0 if (ok_all or not args.check) else 1
 
 

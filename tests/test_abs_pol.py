@@ -70,12 +70,15 @@ def test_noise_free_stability_abs_pol_and_minimal() -> None:
     assert np.count_nonzero(~found) <= 1
 
 
-@pytest.mark.parametrize("eps", [0.0, 1e-9, 1e-5, 1e-2])
+@pytest.mark.parametrize("eps", [0.0, 1e-9, 1e-5, 1e-3, 1e-2])
 def test_exactly_180_degrees_in_the_main_frame(eps: float) -> None:
     """Rotations at (and near) 180 degrees relative to the internal main frame -- where its Cayley
-    parameters are infinite -- trigger the second pass and are solved to full precision."""
+    parameters are infinite -- are solved to full precision: with the root polish, roots up to
+    |s| = LARGE_ROOT_POLISHED (1e4; here |s| ~ 2 / eps) in the main frame alone, larger ones by the
+    second pass; without the polish the second pass starts at |s| = LARGE_ROOT (100)."""
     rng = np.random.default_rng(7)
     Q0 = ap._frames(None)[0]
+    big = eps < 2.0 / ap.LARGE_ROOT_POLISHED
     for _ in range(8):
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
@@ -83,10 +86,14 @@ def test_exactly_180_degrees_in_the_main_frame(eps: float) -> None:
         lines, obs, pose = _instance(rng, 6, R_target=R_t)
         poses, info = ap.abs_pol(lines, obs, return_info=True)
         assert _rad(pose.R, poses[0].R) < 1e-9
-        assert info.detail["second_pass"]
+        assert info.detail["second_pass"] == big
+        raw, info = ap.abs_pol(lines, obs, return_info=True, polish_steps=0)
+        assert info.detail["second_pass"]  # |s| >= 200 > LARGE_ROOT
+        assert _rad(pose.R, raw[0].R) < 1e-7
         lines3, obs3, pose3 = _instance(rng, 3, R_target=R_t)
-        sols = ap.abs_pol_minimal(lines3, obs3)
+        sols, info3 = ap.abs_pol_minimal(lines3, obs3, return_info=True)
         assert min(_rad(pose3.R, p.R) for p in sols) < 1e-8
+        assert info3.detail["second_pass"] or not big
 
 
 def test_verification_recovers_a_root_lost_by_the_template(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -101,8 +108,8 @@ def test_verification_recovers_a_root_lost_by_the_template(monkeypatch: pytest.M
         pack = staticmethod(real.pack)
 
         @staticmethod
-        def solve(data: np.ndarray) -> np.ndarray:
-            x = np.array(real.solve(data))
+        def solve(data: np.ndarray, real_tol: float | None = None, n_fallback: int = 3) -> np.ndarray:
+            x = np.array(real.solve(data))  # all roots, so that the lost ones stay complex
             if x.shape[1] == 1:  # the main-frame pass: drop every root near the truth
                 near = np.linalg.norm(x - s_true, axis=-1) < 0.5
                 x[near] = 0.1 + 0.5j  # finite, small, complex: only the verification can notice

@@ -196,26 +196,31 @@ def evaluate(data, x):
     return _TEMPLATE.evaluate(data, x, coefficients)
 
 
-def solve(data):
-    """All {res.n_solutions} complex solutions for each instance.
+def solve(data, real_tol=None, n_fallback=3):
+    """All {res.n_solutions} complex solutions for each instance (or only the real ones).
 
     Parameters
     ----------
     data : array-like, shape (..., {D})
         Any number of leading batch dimensions.
+    real_tol : float, optional
+        If given, compute only the solutions whose action-matrix eigenvalue is real to
+        ``|Im| <= real_tol (1 + |lambda|)`` (else the ``n_fallback`` most nearly real ones), from
+        the eigenvalues and one inverse iteration each -- faster; the others are NaN.
 
     Returns
     -------
     x : ndarray of complex, shape (..., {res.n_solutions}, {nv})
-        Solutions ``({", ".join(names)})``; NaN for an instance whose template is singular. Real
-        roots have exactly zero imaginary part.
+        Solutions ``({", ".join(names)})``; NaN for an instance whose template is singular (and for
+        the solutions not computed), inf for a solution at infinity. Real roots have exactly zero
+        imaginary part.
 
     Raises
     ------
     ValueError
         If the last axis of ``data`` is not {D} long.
     """
-    return _TEMPLATE.solve(data, coefficients)
+    return _TEMPLATE.solve(data, coefficients, real_tol, n_fallback)
 '''
     tail = (f"# Action monomial: {act}\n"
             + "\n".join(textwrap.wrap(f"# Quotient basis ({res.n_solutions}): " + ", ".join(basis), 100,

@@ -29,8 +29,8 @@ from ..lines import Lines3D
 from ..observations import Observations
 
 __all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", "pose_cost", "pose_costs",
-           "pose_residuals", "pose_condition", "front_fractions", "cheirality_order", "refine_pose", "rank_poses",
-           "ORTH_WEIGHT"]
+           "pose_residuals", "pose_condition", "front_fractions", "cheirality_order", "rank_order", "MIN_FRONT",
+           "refine_pose", "rank_poses", "ORTH_WEIGHT"]
 
 Array = NDArray[np.float64]
 
@@ -190,12 +190,24 @@ def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Arra
                                     Rs, ts)
 
 
+#: Candidates with at least this fraction of events in front of the camera rank first.
+MIN_FRONT = 0.99
+
+
 def cheirality_order(costs: Any, front: Any) -> NDArray[np.int64]:
     """Ranking used by the pose solvers: candidates with (nearly) every event in front of the camera
-    (fraction >= 0.99) first, then by cost. (With three lines, where several poses fit exactly,
-    0.99 picks better than a majority rule: 1.2 vs 1.6 degrees median at 1 px.)"""
+    (fraction >= :data:`MIN_FRONT` = 0.99) first, then by cost. (With three lines, where several
+    poses fit exactly, 0.99 picks better than a majority rule: 1.2 vs 1.6 degrees median at 1 px.)"""
     costs, front = np.asarray(costs, float), np.asarray(front, float)
-    return np.lexsort((costs, front < 0.99))
+    return np.lexsort((costs, front < MIN_FRONT))
+
+
+def rank_order(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, costs: Any) -> NDArray[np.int64]:
+    """:func:`cheirality_order` of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) with their ``costs``
+    (K,), the front fractions computed on the way (one compiled call)."""
+    Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
+    return _kernels.cheirality_rank(lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing, Rs, ts,
+                                    np.ascontiguousarray(costs, dtype=float), MIN_FRONT)
 
 
 def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,
@@ -222,7 +234,7 @@ def rank_poses(lines: Lines3D, obs: Observations, poses: list[Pose],
     Rs = np.stack([p.R for p in poses])
     ts = np.stack([p.t for p in poses])
     costs = pose_costs(lines, obs, Rs, ts, orth_weight)
-    order = cheirality_order(costs, front_fractions(lines, obs, Rs, ts))
+    order = rank_order(lines, obs, Rs, ts, costs)
     return [poses[i] for i in order], costs[order]
 
 

@@ -21,10 +21,14 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
+import llvmlite.binding as llvm
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import get_cython_function_address
 
-__all__ = ["jit", "pose_costs", "front_fractions", "translations", "conditioning_frame", "abs_lin_solve"]
+__all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3", "pose_costs",
+           "front_fractions", "cheirality_rank", "translations", "conditioning_frame", "abs_lin_solve",
+           "pol_candidates", "pol_slice_arrays"]
 
 
 def jit(fn: Callable) -> Callable:
@@ -34,26 +38,246 @@ def jit(fn: Callable) -> Callable:
     return njit(cache=os.path.isfile(fn.__code__.co_filename), nogil=True, error_model="numpy")(fn)
 
 
+# LAPACK's dgeev from SciPy's Cython bindings, callable from compiled code (numba's own
+# ``np.linalg.eig`` refuses real matrices with complex eigenvalues under NumPy < 2.5, and cannot
+# skip the eigenvectors). The symbol is registered by name so that compiled callers stay cacheable.
+llvm.add_symbol("eventgeom_dgeev", get_cython_function_address("scipy.linalg.cython_lapack", "dgeev"))
+_p = types.CPointer
+_dgeev = types.ExternalFunction("eventgeom_dgeev", types.void(
+    _p(types.int8), _p(types.int8), _p(types.int32), _p(types.float64), _p(types.int32),  # jobvl jobvr n a lda
+    _p(types.float64), _p(types.float64), _p(types.float64), _p(types.int32),  # wr wi vl ldvl
+    _p(types.float64), _p(types.int32), _p(types.float64), _p(types.int32), _p(types.int32)))  # vr ldvr work lwork info
+
+
+@jit
+def eig_real(A, vectors, work):  # pragma: no cover - compiled
+    """Eigenvalues ``w`` (n,) complex and, if ``vectors``, right eigenvectors ``V`` (n, n) complex
+    (columns, unit 2-norm, as ``numpy.linalg.eig``) of a real square matrix, by LAPACK dgeev.
+
+    ``work``: workspace, at least ``eig_work_size(n)`` long. Returns ``(w, V, info)``; ``info != 0``
+    (no convergence) leaves ``w``, ``V`` undefined. ``V`` is (0, 0) without ``vectors``.
+    """
+    n = A.shape[0]
+    a = A.T.copy()  # Fortran order, overwritten
+    flags = np.array([ord("N"), ord("V") if vectors else ord("N")], np.int8)
+    ints = np.array([n, n, 1, n if vectors else 1, work.shape[0], 0], np.int32)  # n lda ldvl ldvr lwork info
+    wr = np.empty(n)
+    wi = np.empty(n)
+    vl = np.empty(1)
+    vr = np.empty((n, n) if vectors else (1, 1))
+    _dgeev(flags[0:].ctypes, flags[1:].ctypes, ints[0:].ctypes, a.ctypes, ints[1:].ctypes, wr.ctypes, wi.ctypes,
+           vl.ctypes, ints[2:].ctypes, vr.ctypes, ints[3:].ctypes, work.ctypes, ints[4:].ctypes, ints[5:].ctypes)
+    w = np.empty(n, np.complex128)
+    for j in range(n):
+        w[j] = complex(wr[j], wi[j])
+    V = np.empty((n, n) if vectors else (0, 0), np.complex128)
+    if vectors:  # vr (Fortran) column j = row j here; a complex pair is stored as (Re, Im)
+        j = 0
+        while j < n:
+            if wi[j] == 0.0 or j + 1 == n:
+                for i in range(n):
+                    V[i, j] = vr[j, i]
+                j += 1
+            else:
+                for i in range(n):
+                    V[i, j] = complex(vr[j, i], vr[j + 1, i])
+                    V[i, j + 1] = complex(vr[j, i], -vr[j + 1, i])
+                j += 2
+    return w, V, ints[5]
+
+
+@jit
+def eig_work_size(n):  # pragma: no cover - compiled
+    """dgeev's optimal workspace length for ``n x n`` with eigenvectors (a workspace query)."""
+    flags = np.array([ord("N"), ord("V")], np.int8)
+    ints = np.array([n, n, 1, n, -1, 0], np.int32)
+    a = np.zeros((n, n))
+    wr = np.empty(n)
+    wi = np.empty(n)
+    vl = np.empty(1)
+    vr = np.empty((n, n))
+    q = np.zeros(1)
+    _dgeev(flags[0:].ctypes, flags[1:].ctypes, ints[0:].ctypes, a.ctypes, ints[1:].ctypes, wr.ctypes, wi.ctypes,
+           vl.ctypes, ints[2:].ctypes, vr.ctypes, ints[3:].ctypes, q.ctypes, ints[4:].ctypes, ints[5:].ctypes)
+    return max(int(q[0]), 4 * n)
+
+
+@jit
+def lu_solve(A, B):  # pragma: no cover - compiled
+    """Solve ``A X = B`` (``A`` n x n, ``B`` n x m) by Gaussian elimination with partial pivoting.
+
+    Returns ``(X, ok)``; ``ok`` is False on an exactly zero pivot (singular ``A``). Inputs are not
+    modified. Multipliers that are exactly zero are skipped, so the sparsity of an elimination
+    template is exploited for free: 2.8x (26 x 26) and 2x (88 x 88) faster than LAPACK's dgesv
+    through numba here, to the same accuracy.
+    """
+    n, m = A.shape[0], B.shape[1]
+    U = A.copy()
+    X = B.copy()
+    for k in range(n):
+        p = k
+        big = abs(U[k, k])
+        for i in range(k + 1, n):
+            if abs(U[i, k]) > big:
+                big = abs(U[i, k])
+                p = i
+        if big == 0.0:
+            return X, False
+        if p != k:
+            for j in range(k, n):
+                U[k, j], U[p, j] = U[p, j], U[k, j]
+            for j in range(m):
+                X[k, j], X[p, j] = X[p, j], X[k, j]
+        inv = 1.0 / U[k, k]
+        for i in range(k + 1, n):
+            f = U[i, k] * inv
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    U[i, j] -= f * U[k, j]
+                for j in range(m):
+                    X[i, j] -= f * X[k, j]
+    for k in range(n - 1, -1, -1):
+        inv = 1.0 / U[k, k]
+        for j in range(m):
+            X[k, j] *= inv
+        for i in range(k):
+            f = U[i, k]
+            if f != 0.0:
+                for j in range(m):
+                    X[i, j] -= f * X[k, j]
+    return X, True
+
+
+@jit
+def null_vector(A):  # pragma: no cover - compiled
+    """A unit vector ``v`` with ``A v ~ 0`` for a (numerically) singular square ``A`` -- e.g.
+    ``M - lambda I`` at an eigenvalue ``lambda`` of ``M``: one step of inverse iteration.
+
+    Gaussian elimination with partial pivoting; a zero pivot is replaced by ``eps |A|`` (where the
+    null direction shows), then ``U v = (1, ..., 1)`` is back-substituted and normalised. For a
+    simple eigenvalue known to rounding this gives the eigenvector to rounding (LAPACK's dhsein
+    does the same).
+    """
+    n = A.shape[0]
+    U = A.copy()
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(U[i, j]))
+    tiny = 2.2e-16 * max(scale, 1e-300)
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(U[i, k]) > abs(U[p, k]):
+                p = i
+        if p != k:
+            for j in range(k, n):
+                U[k, j], U[p, j] = U[p, j], U[k, j]
+        if abs(U[k, k]) < tiny:
+            U[k, k] = tiny
+        for i in range(k + 1, n):
+            f = U[i, k] / U[k, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    U[i, j] -= f * U[k, j]
+    v = np.ones(n)
+    for i in range(n - 1, -1, -1):
+        acc = v[i]
+        for j in range(i + 1, n):
+            acc -= U[i, j] * v[j]
+        v[i] = acc / U[i, i]
+    return v / np.sqrt(np.sum(v * v))
+
+
+@jit
+def mm3(A, B):  # pragma: no cover - compiled
+    """``A @ B`` for 3x3 matrices, inline (numba's ``@`` calls BLAS: ~0.5 us each)."""
+    C = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+    return C
+
+
+@jit
+def mv3(A, x):  # pragma: no cover - compiled
+    """``A @ x`` for a 3x3 matrix and a 3-vector, inline."""
+    y = np.empty(3)
+    for i in range(3):
+        y[i] = A[i, 0] * x[0] + A[i, 1] * x[1] + A[i, 2] * x[2]
+    return y
+
+
+@jit
+def svals3(X):  # pragma: no cover - compiled
+    """Singular values (3,), descending, of an (S, 3) matrix (zero padded for S < 3).
+
+    One-sided Jacobi (Hestenes): rotate column pairs until they are orthogonal; the column norms
+    are then the singular values, each to high *relative* accuracy (so a ratio like 1e-12 between
+    the smallest and the largest is resolved, unlike from the eigenvalues of ``X' X``).
+    """
+    S = X.shape[0]
+    U = X.copy()
+    for _ in range(60):
+        rotated = False
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            a, b, c = 0.0, 0.0, 0.0
+            for i in range(S):
+                a += U[i, p] * U[i, p]
+                b += U[i, q] * U[i, q]
+                c += U[i, p] * U[i, q]
+            if c == 0.0 or abs(c) <= 1e-16 * np.sqrt(a * b):
+                continue
+            rotated = True
+            zeta = (b - a) / (2.0 * c)
+            t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+            cs = 1.0 / np.sqrt(1.0 + t * t)
+            sn = cs * t
+            for i in range(S):
+                up, uq = U[i, p], U[i, q]
+                U[i, p] = cs * up - sn * uq
+                U[i, q] = sn * up + cs * uq
+        if not rotated:
+            break
+    sv = np.zeros(3)
+    for j in range(3):
+        acc = 0.0
+        for i in range(S):
+            acc += U[i, j] * U[i, j]
+        sv[j] = np.sqrt(acc)
+    return np.sort(sv)[::-1].copy()
+
+
 @jit
 def eigh3(A):  # pragma: no cover - compiled
     """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations.
 
     Returns ``(w, V)``: eigenvalues ascending (3,) and orthonormal eigenvectors as columns (3, 3),
-    like ``numpy.linalg.eigh`` (to rounding; an eigenvector's sign may differ). Accurate to a few
-    ulps of the largest eigenvalue (Jacobi is as accurate as LAPACK here) and, without a LAPACK
-    call, ~10x faster for one small matrix.
+    like ``numpy.linalg.eigh`` (to rounding; an eigenvector's sign may differ). Scaled by the
+    largest entry first (a power of two: exact; no overflow or underflow at any scale); an off-diagonal entry is zeroed
+    once it cannot change its diagonal ones (``|a_pq| <= eps (|a_pp| + |a_qq|)``), so equal
+    eigenvalues converge too. Accurate to a few ulps of the largest eigenvalue and, without a
+    LAPACK call, ~10x faster for one small matrix.
     """
-    a = A.copy()
+    scale = 0.0
+    for i in range(3):
+        for j in range(3):
+            scale = max(scale, abs(A[i, j]))
     V = np.eye(3)
-    for _ in range(50):
-        off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
-        scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
-        if off <= 1e-36 * scale or off == 0.0:
-            break
+    if scale == 0.0 or not np.isfinite(scale):
+        return np.array([A[0, 0], A[1, 1], A[2, 2]]) * (1.0 if scale == 0.0 else np.nan), V
+    scale = 2.0 ** np.floor(np.log2(scale))  # a power of two: scaling is exact
+    a = A / scale
+    for _ in range(30):
+        rotated = False
         for p, q in ((0, 1), (0, 2), (1, 2)):
             apq = a[p, q]
             if apq == 0.0:
                 continue
+            if abs(apq) <= 2.2e-16 * (abs(a[p, p]) + abs(a[q, q])) or abs(apq) < 1e-300:
+                a[p, q] = a[q, p] = 0.0
+                continue
+            rotated = True
             theta = (a[q, q] - a[p, p]) / (2.0 * apq)
             t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
             c = 1.0 / np.sqrt(t * t + 1.0)
@@ -70,7 +294,9 @@ def eigh3(A):  # pragma: no cover - compiled
                 vkp, vkq = V[k, p], V[k, q]
                 V[k, p] = c * vkp - s * vkq
                 V[k, q] = s * vkp + c * vkq
-    w = np.array([a[0, 0], a[1, 1], a[2, 2]])
+        if not rotated:
+            break
+    w = np.array([a[0, 0], a[1, 1], a[2, 2]]) * scale
     order = np.argsort(w)
     return w[order], V[:, order].copy()
 
@@ -139,6 +365,23 @@ def front_fractions(D, Mo, sl, es, h, Rs, ts):  # pragma: no cover - compiled
 
 
 @jit
+def cheirality_rank(D, Mo, sl, es, h, Rs, ts, costs, min_front):  # pragma: no cover - compiled
+    """Order (K,) of candidates: front fraction ``>= min_front`` first, then by cost, then index
+    (``numpy.lexsort((costs, front < min_front))``, with the fractions of :func:`front_fractions`)."""
+    front = front_fractions(D, Mo, sl, es, h, Rs, ts)
+    K = costs.shape[0]
+    order = np.argsort(costs, kind="mergesort")  # stable: ties keep the index order
+    out = np.empty(K, dtype=np.int64)
+    pos = 0
+    for flag in (True, False):  # the candidates in front first, each group by cost
+        for k in order:
+            if (front[k] >= min_front) == flag:
+                out[pos] = k
+                pos += 1
+    return out
+
+
+@jit
 def translations(D, Mo, sl, es, h, Rs):  # pragma: no cover - compiled
     """Least-squares ``t`` (K, 3) of the collinearity rows ``((R d) x h) . t = -h . (R m)``.
 
@@ -175,14 +418,14 @@ def translations(D, Mo, sl, es, h, Rs):  # pragma: no cover - compiled
         if not (ev[0] > 1e-20 * max(ev[2], 1e-300)):
             out[k] = np.nan
             continue
-        Ginv = (V / ev) @ V.T
-        t = Ginv @ g
+        Ginv = mm3(V / ev, V.T)
+        t = mv3(Ginv, g)
         r = np.zeros(3)  # one step of iterative refinement: t += G^-1 A' (y - A t)
         for e in range(E):
             res = y[e] - (A[e, 0] * t[0] + A[e, 1] * t[1] + A[e, 2] * t[2])
             for i in range(3):
                 r[i] += A[e, i] * res
-        out[k] = t + Ginv @ r
+        out[k] = t + mv3(Ginv, r)
     return out
 
 
@@ -214,10 +457,10 @@ def conditioning_frame(D, Mo, lines):  # pragma: no cover - compiled
                 A[r, c] += Prc
                 bvec[r] += Prc * P[j, c]
     lam, V = eigh3(A)
-    Vb = V.T @ bvec
+    Vb = mv3(V.T, bvec)
     for i in range(3):
         Vb[i] = Vb[i] / lam[i] if lam[i] > 1e-12 * lam[2] and lam[i] > 0 else 0.0
-    cpt = V @ Vb
+    cpt = mv3(V, Vb)
     acc = 0.0
     for j in range(L):
         q0, q1, q2 = P[j, 0] - cpt[0], P[j, 1] - cpt[1], P[j, 2] - cpt[2]
@@ -288,13 +531,13 @@ def abs_lin_solve(D, Mo, sl, n, es, h, lines, normalize, w2):  # pragma: no cove
     U, _, Vt3 = np.linalg.svd(Emat)
     for q in range(2):
         Wq = _W if q == 0 else _W.T.copy()
-        R = U @ Wq @ Vt3
+        R = mm3(mm3(U, Wq), Vt3)
         if np.linalg.det(R) < 0:
             R = -R
         Rs[q] = R
     tn = translations(D, Mn, sl, es, h, Rs)
     for q in range(2):  # back to the given frame: t = t_n / k - R c
-        ts[q] = tn[q] / k - Rs[q] @ c
+        ts[q] = tn[q] / k - mv3(Rs[q], c)
     costs = pose_costs(D, Mo, sl, n, es, h, Rs, ts, w2)
     for q in range(2):  # a pose without translation (rows of rank < 3) has cost inf; zero its t
         if not (np.isfinite(ts[q, 0]) and np.isfinite(ts[q, 1]) and np.isfinite(ts[q, 2])):
@@ -339,7 +582,7 @@ def _exp_left(phi, R):  # pragma: no cover - compiled
     E[2, 0] -= a * phi[1]
     E[1, 2] -= a * phi[0]
     E[2, 1] += a * phi[0]
-    return E @ R
+    return mm3(E, R)
 
 
 @jit
@@ -408,28 +651,6 @@ def _polish(R, d, n, W, steps, weighted):  # pragma: no cover - compiled
 
 
 @jit
-def _eigvalsh3(A):  # pragma: no cover - compiled
-    """Eigenvalues (ascending) of a symmetric 3x3 matrix (closed form, Smith 1961)."""
-    p1 = A[0, 1] ** 2 + A[0, 2] ** 2 + A[1, 2] ** 2
-    q = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
-    p2 = (A[0, 0] - q) ** 2 + (A[1, 1] - q) ** 2 + (A[2, 2] - q) ** 2 + 2.0 * p1
-    p = np.sqrt(p2 / 6.0)
-    out = np.empty(3)
-    if p == 0.0:
-        out[:] = q
-        return out
-    B = (A - q * np.eye(3)) / p
-    detB = (B[0, 0] * (B[1, 1] * B[2, 2] - B[1, 2] * B[2, 1]) - B[0, 1] * (B[1, 0] * B[2, 2] - B[1, 2] * B[2, 0])
-            + B[0, 2] * (B[1, 0] * B[2, 1] - B[1, 1] * B[2, 0]))
-    rr = min(max(detB / 2.0, -1.0), 1.0)
-    phi = np.arccos(rr) / 3.0
-    e2 = q + 2.0 * p * np.cos(phi)
-    e0 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    out[0], out[1], out[2] = e0, 3.0 * q - e0 - e2, e2
-    return out
-
-
-@jit
 def _translation_cost(R, d, m, n, G, W, w2, out_orth, out_var):  # pragma: no cover - compiled
     """Least-squares ``t``, pose cost and condition of the ``t`` rows for one candidate ``R``.
 
@@ -463,7 +684,7 @@ def _translation_cost(R, d, m, n, G, W, w2, out_orth, out_var):  # pragma: no co
         v0 = W[s, 0, 0] * a[s, 0] + W[s, 1, 0] * a[s, 1] + W[s, 2, 0] * a[s, 2]
         v1 = W[s, 0, 1] * a[s, 0] + W[s, 1, 1] * a[s, 1] + W[s, 2, 1] * a[s, 2]
         out_var[s] = v0 * v0 + v1 * v1
-    ev = _eigvalsh3(N)
+    ev = eigh3(N)[0]
     cond = np.sqrt(ev[2] / ev[0]) if ev[0] > 0 else np.inf
     Nr = N.copy()
     reg = 1e-14 * max(ev[2], 0.0) + 1e-300
@@ -493,22 +714,29 @@ def _translation_cost(R, d, m, n, G, W, w2, out_orth, out_var):  # pragma: no co
 
 @jit
 def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polish_steps, weighted,
-                   dedup_tol):  # pragma: no cover - compiled
+                   dedup_tol, large_root, sig2, chi2_redo):  # pragma: no cover - compiled
     """Candidates of the polynomial pose solvers from the complex Cayley roots of each frame.
 
     Parameters
     ----------
     roots : complex (B, F, N, 3)
         Roots of ``R Q_f'`` in frames ``frames`` (F, 3, 3).
+        NaN: not computed (not real), inf: at infinity.
     d, m, n : (B, S, 3); G : (B, S, 3, 3); W : (B, S, 3, 2)
         Slice directions, moments, normals (zero rows pad), scatter roots, normal covariance roots.
+    large_root : float
+        A root larger than this (or at infinity, or no root at all) sets ``redo``.
+    sig2 : (B,)
+        Event noise variance estimates; where ``>= 0`` the best candidate is verified: a mean
+        normalised orthogonality chi^2 ``sum_s r_s^2 / (sig2 |W_s' R d_s|^2) / S``
+        (over the slices with ``n_s != 0``) above ``chi2_redo``, or no valid candidate, sets ``redo``.
 
     Returns
     -------
     R (B, F N, 3, 3), t (B, F N, 3), cost (B, F N), valid (B, F N), cond (B, F N), n_real (B,),
-    orth (B, S), var (B, S)
-        Best first by cost, valid first; ``orth``, ``var`` of the best candidate. See
-        :mod:`eventgeom.solvers.abs_pol` (steps 3-6 of its pipeline).
+    redo (B,)
+        Best first by cost, valid first. See :mod:`eventgeom.solvers.abs_pol` (steps 2-6 of its
+        pipeline); ``redo``: the instance needs the second pass.
     """
     B, F, N = roots.shape[0], roots.shape[1], roots.shape[2]
     S = d.shape[1]
@@ -519,8 +747,7 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
     v_out = np.zeros((B, K), dtype=np.bool_)
     k_out = np.full((B, K), np.inf)
     n_real = np.zeros(B, dtype=np.int64)
-    orth_out = np.zeros((B, S))
-    var_out = np.zeros((B, S))
+    redo = np.zeros(B, dtype=np.bool_)
     Rk = np.empty((K, 3, 3))
     tk = np.empty((K, 3))
     ck = np.empty(K)
@@ -533,22 +760,32 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
     for bi in range(B):
         # 3. real roots: relative imaginary part <= imag_tol, else the n_fallback most real ones
         nkeep = 0
+        n_fin = 0
         for f in range(F):
             for j in range(N):
                 q = f * N + j
-                im, re2 = 0.0, 0.0
+                im, re2, mag2 = 0.0, 0.0, 0.0
                 fin = True
                 for i in range(3):
                     z = roots[bi, f, j, i]
                     fin = fin and np.isfinite(z.real) and np.isfinite(z.imag)
+                    if np.isinf(z.real) or np.isinf(z.imag):
+                        redo[bi] = True
                     im = max(im, abs(z.imag))
                     re2 += z.real * z.real
+                    mag2 += z.real * z.real + z.imag * z.imag
+                if fin:
+                    n_fin += 1
+                    if mag2 > large_root * large_root:
+                        redo[bi] = True
                 rel[q] = im / (1.0 + np.sqrt(re2)) if fin else np.inf
                 if not np.isfinite(rel[q]):
                     rel[q] = np.inf
                 keep[q] = rel[q] <= imag_tol
                 if keep[q]:
                     nkeep += 1
+        if n_fin == 0:
+            redo[bi] = True
         if nkeep == 0 and n_fallback > 0:
             order = np.argsort(rel, kind="mergesort")
             for q in order[:n_fallback]:
@@ -564,7 +801,7 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
             f, j = q // N, q % N
             for i in range(3):
                 sr[i] = roots[bi, f, j, i].real
-            R = _cayley_R(sr) @ frames[f]
+            R = mm3(_cayley_R(sr), frames[f])
             if polish_steps > 0:
                 R = _polish(R, d[bi], n[bi], W[bi], polish_steps, weighted)
             if not np.all(np.isfinite(R)):
@@ -607,12 +844,22 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
             if keep[q] and not dup[q]:
                 R_out[bi, pos], t_out[bi, pos], c_out[bi, pos] = Rk[q], tk[q], ck[q]
                 v_out[bi, pos], k_out[bi, pos] = True, condk[q]
-                if pos == 0:
-                    orth_out[bi], var_out[bi] = orth[q], var[q]
+                if pos == 0 and sig2[bi] >= 0:  # verification of the best candidate
+                    s2 = sig2[bi]
+                    chi2, n_s = 0.0, 0
+                    for si in range(S):
+                        if n[bi, si, 0] != 0 or n[bi, si, 1] != 0 or n[bi, si, 2] != 0:
+                            n_s += 1
+                        if var[q, si] > 0:
+                            chi2 += orth[q, si] * orth[q, si] / (var[q, si] * s2)
+                    if not (chi2 / max(n_s, 1) <= chi2_redo):
+                        redo[bi] = True
                 pos += 1
+        if pos == 0 and sig2[bi] >= 0:
+            redo[bi] = True
         for ii in range(pos, K):
             R_out[bi, ii] = np.eye(3)
-    return R_out, t_out, c_out, v_out, k_out, n_real, orth_out, var_out
+    return R_out, t_out, c_out, v_out, k_out, n_real, redo
 
 
 @jit
@@ -675,10 +922,7 @@ def pol_slice_arrays(D, Mo, sl, n, es, h, pos, with_sv):  # pragma: no cover - c
             q += 1
     sv_d = np.zeros(3)
     sv_n = np.zeros(3)
-    if with_sv and S > 0:
-        x = np.linalg.svd(d, full_matrices=False)[1]
-        sv_d[: x.shape[0]] = x
-    if with_sv and n_ev > 0:
-        x = np.linalg.svd(n_with, full_matrices=False)[1]
-        sv_n[: x.shape[0]] = x
+    if with_sv:
+        sv_d = svals3(d)
+        sv_n = svals3(n_with)
     return d, m, nn, G, W, resid, cnt - 2.0, sv_d, sv_n

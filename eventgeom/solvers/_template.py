@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _kernels
 from ._kernels import jit
 
 __all__ = ["Template", "jit"]
@@ -88,6 +89,14 @@ class Template:
         M0 = np.zeros((self.n_solutions, self.n_solutions))
         M0[self.unit_rows, self.unit_cols] = 1.0
         object.__setattr__(self, "_M0", M0)
+        object.__setattr__(self, "_chain", _eigenvector_chains(self.n_solutions, self.unit_rows, self.unit_cols))
+        object.__setattr__(self, "_work", None)
+
+    def _workspace(self) -> NDArray[np.float64]:
+        """dgeev workspace for the action matrices (queried once)."""
+        if self._work is None:
+            object.__setattr__(self, "_work", np.empty(_kernels.eig_work_size(self.n_solutions)))
+        return self._work
 
     # -- input --------------------------------------------------------------------------------------
     def check_data(self, data) -> NDArray[np.float64]:
@@ -113,18 +122,25 @@ class Template:
         return _action_matrices(c, self.c0_idx, self.c0_src, self.c1_idx, self.c1_src, self.rows,
                                 self._M0, self.red_rows, self.red_x)
 
-    def solve(self, data, coefficients: Callable[[NDArray[np.float64]], NDArray[np.float64]]
-              ) -> NDArray[np.complex128]:
-        """All solutions ``(..., N, n_unknowns)`` (complex; NaN for a singular instance)."""
+    def solve(self, data, coefficients: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+              real_tol: float | None = None, n_fallback: int = 3) -> NDArray[np.complex128]:
+        """Solutions ``(..., N, n_unknowns)``, complex.
+
+        ``real_tol=None``: all ``N`` solutions from the eigenvectors of the action matrix (NaN for
+        an instance with a singular ``C0``; ``inf`` for a solution at infinity). With a tolerance:
+        only the solutions whose action eigenvalue is real to ``|Im| <= real_tol (1 + |lambda|)``
+        (or, if none, the ``n_fallback`` most nearly real ones) are computed, from the eigenvalues
+        alone and each eigenvector by inverse iteration on the reduced system of
+        :func:`_eigenvector_chains` (real arithmetic at ``Re lambda``; about 1.4x faster for the
+        27-solution template); the others are NaN.
+        """
         data = self.check_data(data)
         batch = data.shape[:-1]
         c = np.ascontiguousarray(coefficients(data.reshape(-1, self.n_data)))
-        M = self.action_matrix(c)
-        ok = np.isfinite(M).all(axis=(1, 2))
-        if not ok.all():
-            M[~ok] = 0.0
-        V = np.linalg.eig(M).eigenvectors
-        x = _read_solutions(V, self.sol_num, self.sol_den, ok)
+        free, power, free_idx = self._chain
+        x = _solve_template(c, self.c0_idx, self.c0_src, self.c1_idx, self.c1_src, self.rows, self._M0,
+                            self.red_rows, self.red_x, self.sol_num, self.sol_den, free, power, free_idx,
+                            -1.0 if real_tol is None else float(real_tol), int(n_fallback), self._workspace())
         if self.newton_steps:
             _newton_real_roots(c, x, self.eq_exp, self.eq_src, self.newton_steps)
         return x.reshape(batch + (self.n_solutions, self.n_unknowns))
@@ -196,17 +212,97 @@ def _action_matrices(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_
     return M
 
 
+def _eigenvector_chains(N: int, unit_rows: IntArray, unit_cols: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """Reduce the eigenvector equations of the action matrix to its reducible rows.
+
+    A unit row ``M[r, c] = 1`` says ``b_c = x_a b_r`` (basis monomial ``c`` is the action variable
+    times monomial ``r``), so an eigenvector (``b`` at a solution, eigenvalue ``lambda = x_a``) has
+    ``v_c = lambda v_r``. Following these chains back, every entry is ``v_j = lambda^power[j]
+    v_free[j]`` for one of the entries not reached by a unit row (``free_idx``, as many as
+    reducible rows); the reducible rows then give a square system in those alone.
+
+    Returns ``free`` (N,): position in ``free_idx`` of each entry's chain root; ``power`` (N,);
+    ``free_idx`` (F,).
+    """
+    parent = {int(c): int(r) for r, c in zip(unit_rows, unit_cols)}
+    free_idx = np.array([j for j in range(N) if j not in parent], dtype=np.intp)
+    pos = {int(j): k for k, j in enumerate(free_idx)}
+    free = np.empty(N, dtype=np.intp)
+    power = np.empty(N, dtype=np.intp)
+    for j in range(N):
+        k, r = 0, j
+        while r in parent:
+            r, k = parent[r], k + 1
+        free[j], power[j] = pos[r], k
+    return free, power, free_idx
+
+
 @jit
-def _read_solutions(V, sol_num, sol_den, ok):  # pragma: no cover - compiled
-    """Solutions ``x[b, k, j] = V[b, sol_num[j], k] / V[b, sol_den, k]`` (NaN where not ``ok``)."""
-    B, N = V.shape[0], V.shape[2]
-    nv = sol_num.shape[0]
-    x = np.empty((B, N, nv), dtype=np.complex128)
+def _solve_template(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x, sol_num, sol_den,
+                    free, power, free_idx, real_tol, n_fallback, work):  # pragma: no cover - compiled
+    """Solutions ``x (B, N, nv)`` of every instance (see :meth:`Template.solve`)."""
+    B, N = c.shape[0], M0.shape[0]
+    nv, F = sol_num.shape[0], free_idx.shape[0]
+    x = np.full((B, N, nv), np.nan + 0j)
+    C0 = np.zeros(rows * rows)  # entries outside c0_idx are structural zeros: set once
+    C1 = np.zeros(rows * N)
+    A = np.empty((F, F))
+    lampow = np.empty(N)
     for b in range(B):
+        for i in range(c0_idx.shape[0]):
+            C0[c0_idx[i]] = c[b, c0_src[i]]
+        for i in range(c1_idx.shape[0]):
+            C1[c1_idx[i]] = c[b, c1_src[i]]
+        X, ok = _kernels.lu_solve(C0.reshape(rows, rows), C1.reshape(rows, N))
+        if not ok:  # singular C0: this instance has no solutions (NaN)
+            continue
+        M = M0.copy()
+        for i in range(red_rows.shape[0]):
+            for j in range(N):
+                M[red_rows[i], j] = -X[red_x[i], j]
+        if not np.all(np.isfinite(M)):
+            continue
+        w, V, info = _kernels.eig_real(M, real_tol < 0, work)
+        if info != 0:
+            continue
+        if real_tol < 0:  # every solution from its eigenvector
+            for k in range(N):
+                den = V[sol_den, k]
+                for j in range(nv):
+                    x[b, k, j] = V[sol_num[j], k] / den if den != 0 else np.inf
+            continue
+        rel = np.empty(N)
+        nsel = 0
         for k in range(N):
-            den = V[b, sol_den, k]
-            for j in range(nv):  # a zero denominator (a solution at infinity) gives NaN
-                x[b, k, j] = V[b, sol_num[j], k] / den if ok[b] and den != 0 else np.nan
+            rel[k] = abs(w[k].imag) / (1.0 + abs(w[k]))
+            if rel[k] <= real_tol:
+                nsel += 1
+        sel = np.empty(N, dtype=np.bool_)
+        if nsel > 0:
+            for k in range(N):
+                sel[k] = rel[k] <= real_tol
+        else:
+            sel[:] = False
+            for k in np.argsort(rel)[:n_fallback]:
+                sel[k] = True
+        for k in range(N):
+            if not sel[k]:
+                continue
+            lam = w[k].real
+            for j in range(N):
+                lampow[j] = lam ** power[j]
+            # reducible row r: sum_j M[r, j] v_j - lam v_r = 0 with v_j = lam^power[j] u[free[j]]
+            A[:] = 0.0
+            for i in range(F):
+                r = red_rows[i]
+                for j in range(N):
+                    A[i, free[j]] += M[r, j] * lampow[j]
+                A[i, free[r]] -= lam * lampow[r]
+            u = _kernels.null_vector(A)
+            den = lampow[sol_den] * u[free[sol_den]]
+            for j in range(nv):
+                q = sol_num[j]
+                x[b, k, j] = lampow[q] * u[free[q]] / den if den != 0 else np.inf
     return x
 
 

@@ -11,26 +11,33 @@ Constraint (one line per slice, all slices at one instant): ``n_s . (R d_s) = 0`
   (up to 8 solutions), :mod:`eventgeom.solvers._gen.abs_pol_minimal` -- the minimal solver a
   robust estimator samples with.
 
-Pipeline of both wrappers (vectorised over candidates, frames and batch instances):
+Pipeline of both wrappers (steps 3-6 in compiled loops, :mod:`eventgeom.solvers._kernels`, over
+candidates, frames and batch instances):
 
 1. **Data** from the slices: ``n = obs.slice_normal``, ``d = lines.d[obs.slice_line]``. All slices
    are treated as *one instant*: pass one window, ``obs.window(0)``.
 2. **180-degree guard.** Cayley parameters are infinite at 180 degrees and ill-conditioned near it.
    The rotation is solved in a pre-rotated world frame: the line directions become ``Q_0 d``, the
    core returns roots ``s`` of ``R Q_0'`` and ``R = R(s) Q_0``. If any root is large (complex
-   modulus > :data:`LARGE_ROOT` = 100, i.e. a solution within ~1.1 degrees of 180 degrees in that
-   frame) or not finite, a second pass solves in three more frames ``Q_1..Q_3`` at once (one
+   modulus > :data:`LARGE_ROOT_POLISHED` = 1e4 with the root polish, i.e. a solution within
+   ~0.01 degrees of 180 degrees in that frame; > :data:`LARGE_ROOT` = 100, ~1.1 degrees, without
+   it) or not finite, a second pass solves in three more frames ``Q_1..Q_3`` at once (one
    batched core call) and the candidates of all four frames are ranked together. The four
    frames' unit quaternions ``q_k`` are orthonormal in R^4; a rotation of quaternion ``q`` has
    ``|s| = sqrt(1 - c_k^2) / c_k`` in frame ``k`` with ``c_k = |<q, q_k>|`` and
    ``sum_k c_k^2 = 1``. A rotation badly conditioned in frame 0 (``c_0 < 0.01``) therefore has
    ``max_{k>=1} c_k >= 0.577`` (``|s| <= 1.42``) in one of the others: every rotation, 180 degrees
-   included, is solved in a frame where it is well conditioned (roots up to ``|s| = 100`` are
-   accurate in frame 0; tested down to exactly 180 degrees in ``tests/test_abs_pol.py``). The
-   frames come from a fixed internal seed (deterministic results) or from a caller-provided
-   ``rng``. The second pass runs only when needed (rarely for ``abs_pol``; for about 8 % of
-   ``abs_pol_minimal`` calls, whose spurious roots are more often large) and costs three more
-   core solves. Huge roots are turned into rotations without overflow (``_cayley``).
+   included, is solved in a frame where it is well conditioned. Raw roots up to ``|s| = 100`` are
+   accurate in frame 0 (the eigenvector entries, monomials of ``s`` up to degree 6 for
+   ``abs_pol`` and 3 for the minimal solver, span ``|s|^6`` resp. ``|s|^3``); the root polish
+   (step 4) restores full precision from the larger ones: measured noise-free in frame 0, both
+   solvers reach ~1e-14 rad up to ``|s| = 1e5`` (``abs_pol`` fails beyond, the minimal solver
+   still not at 1e6), hence the threshold 1e4 when polishing; tested down to exactly 180 degrees
+   in ``tests/test_abs_pol.py``. The frames come from a fixed internal seed (deterministic
+   results) or from a caller-provided ``rng``. The second pass runs only when needed (with the
+   polish: about 0.1 % of ``abs_pol_minimal`` calls, whose genuine but wrong solutions are often
+   far from the truth, and rarer for ``abs_pol``; without it about 8 % and 1 %) and costs three
+   more core solves. Huge roots are turned into rotations without overflow.
    *Verification* (``abs_pol`` only): the template itself can lose a root on a rare
    ill-conditioned instance (about 2 in 10,000 noise-free instances, at ordinary rotations). The
    event-plane fits give an estimate of the event noise ``sigma^2``; if the best candidate's
@@ -38,11 +45,13 @@ Pipeline of both wrappers (vectorised over candidates, frames and batch instance
    :data:`CHI2_REDO` = 1000, where ~1 is expected; see step 4 for ``C_s``), the second pass
    runs as well. Under the reference protocol this never fires on the right rotation (largest
    value seen ~2).
-3. **Real roots**: a root is kept when ``max_j |Im s_j| <= imag_tol * (1 + |Re s|)`` (a tolerance
+3. **Real roots**: the core computes only the solutions whose action-matrix eigenvalue (the
+   Cayley parameter ``s_1``) is real to ``|Im| <= imag_tol * (1 + |lambda|)`` (a tolerance
    relative to the root's magnitude: large roots, near 180 degrees in a frame, carry
-   proportionally larger rounding); its real part is used. If no root passes, the
-   ``n_fallback`` roots of smallest relative imaginary part are kept (a noisy double root may
-   split into a complex pair).
+   proportionally larger rounding), from the eigenvalues and one inverse iteration each on a
+   reduced system (the generated ``solve(data, real_tol)``; all 27 eigenvectors cost 1.5x the
+   eigenvalues). If none passes, the ``n_fallback`` most nearly real ones are taken (a noisy
+   double root may split into a complex pair), at the real part of their eigenvalue.
 4. **Root polish** (``polish_steps`` Gauss-Newton steps, default 2): each real candidate ``R`` is
    improved on the orthogonality residuals ``r_s = n_s . (R d_s)`` with the frame-free update
    ``R <- exp([delta]x) R``, ``J_s = (R d_s) x n_s``. With ``weighted=True`` (default) the
@@ -95,9 +104,8 @@ from ._common import (
     SolveInfo,
     _kernels,  # compiled, imported on first use
     check_problem,
-    cheirality_order,
-    front_fractions,
     pose_costs,
+    rank_order,
     refine_pose,
 )
 
@@ -107,15 +115,17 @@ Array = NDArray[np.float64]
 
 #: Seed of the internal frame draw (deterministic results when no ``rng`` is passed).
 FRAME_SEED = 20260314
-#: A root larger than this (complex modulus) or non-finite triggers the second pass.
+#: A root larger than this (complex modulus) or non-finite triggers the second pass (raw roots).
 LARGE_ROOT = 100.0
+#: The same threshold when the roots are polished (``polish_steps > 0``; module docstring, step 2).
+LARGE_ROOT_POLISHED = 1e4
 #: Default relative imaginary-part tolerance for real roots.
 IMAG_TOL = 1e-6
 #: Default Gauss-Newton root-polish steps (abs_pol: reweighted; abs_pol_minimal: Newton).
 POLISH_STEPS = 2
 POLISH_STEPS_MINIMAL = 2
 #: Verification: a best candidate with a mean normalised orthogonality chi^2 above this triggers the
-#: second pass (about 1 for the right rotation; see :func:`_implausible`).
+#: second pass (about 1 for the right rotation; module docstring, step 2).
 CHI2_REDO = 1000.0
 #: Floor of the event-noise variance estimate (normalised coordinates^2): ~1e-7 px at f = 800.
 SIGMA2_FLOOR = 1e-20
@@ -172,7 +182,7 @@ def _slice_arrays(lines: Lines3D, obs: Observations, pos: NDArray[np.intp] | Non
     ``Var(n_s . a) ~ sigma^2 a' C_s a = sigma^2 |W_s' a|^2`` for a direction ``a`` in the event
     plane. Also per slice the total-least-squares fit residual ``sum_e (h_e . n_s)^2`` (S,) and
     its degrees of freedom ``k_s - 2`` (S,) (the event-noise estimate
-    ``sigma^2 = sum residual / sum dof`` of :func:`_implausible`; ``dof + 2`` is the slice's
+    ``sigma^2 = sum residual / sum dof`` of the verification, step 2; ``dof + 2`` is the slice's
     event count). Then the singular values (3,) of the directions and of the normals of the slices
     with events (for :func:`_check_geometry`; zeros unless ``with_sv``). ``pos`` (S,): the output
     row of each slice, -1 to skip it (default: all, in order). Compiled:
@@ -225,12 +235,15 @@ class BatchResult:
         return self.R[:, 0], self.t[:, 0], self.cost[:, 0]
 
 
-def _roots(core: ModuleType, n: Array, d: Array, Qs: Array) -> Array:
-    """Complex Cayley roots (B, F, N, 3) of ``R Q_k'`` for frames ``Qs`` (F, 3, 3); n, d (B, S, 3)."""
+def _roots(core: ModuleType, n: Array, d: Array, Qs: Array, imag_tol: float | None = None,
+           n_fallback: int = 3) -> Array:
+    """Cayley roots (B, F, N, 3) of ``R Q_k'`` for frames ``Qs`` (F, 3, 3); n, d (B, S, 3).
+
+    With ``imag_tol`` only the (nearly) real ones (the generated ``solve(data, real_tol)``; NaN
+    for the others), else all (complex)."""
     dq = d[:, None] @ np.swapaxes(Qs, -1, -2)  # Q_k d_s: (B, F, S, 3)
     nq = np.broadcast_to(n[:, None], dq.shape)
-    with np.errstate(all="ignore"):
-        return np.asarray(core.solve(core.pack(nq, dq)))
+    return np.asarray(core.solve(core.pack(nq, dq), imag_tol, n_fallback))
 
 
 def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float, frames: Array,
@@ -250,29 +263,27 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     B, S = d.shape[:2]
     weighted = weighted and W is not None
     Wk = np.zeros((B, S, 3, 2)) if W is None else np.ascontiguousarray(W, dtype=float)
+    # event noise of the instances to verify (module docstring, step 2), -1: no verification
+    verify = np.full(B, -1.0) if (W is None or sig2 is None) else np.maximum(sig2, SIGMA2_FLOOR)
+    large = LARGE_ROOT_POLISHED if polish_steps > 0 else LARGE_ROOT
 
-    def candidates(s: Array, idx: NDArray[np.intp] | None, Qs: Array) -> tuple[BatchResult, Array, Array]:
+    def candidates(s: Array, idx: NDArray[np.intp] | None, Qs: Array) -> BatchResult:
         sub = (lambda x: x) if idx is None else (lambda x: x[idx])
-        R, t, cost, valid, cond, n_real, orth, var = _kernels.pol_candidates(
+        R, t, cost, valid, cond, n_real, redo = _kernels.pol_candidates(
             s, Qs, sub(d), sub(m), sub(n), sub(G), sub(Wk), w * w, imag_tol, n_fallback, polish_steps,
-            weighted, DEDUP_TOL)
+            weighted, DEDUP_TOL, large, sub(verify), CHI2_REDO)
         K = max(int(valid.sum(axis=1).max(initial=0)), 1)
-        res = BatchResult(R[:, :K], t[:, :K], cost[:, :K], valid[:, :K], cond[:, :K], n_real,
-                          np.zeros(R.shape[0], bool))
-        return res, orth, var
+        return BatchResult(R[:, :K], t[:, :K], cost[:, :K], valid[:, :K], cond[:, :K], n_real, redo)
 
-    s = _roots(core, n, d, frames[:1])  # (B, 1, N, 3)
-    mag = np.sqrt(np.sum(s.real**2 + s.imag**2, axis=-1))
-    bad = np.any(~np.isfinite(mag) | (mag > LARGE_ROOT), axis=(1, 2))
-    res, orth, var = candidates(s, None, frames[:1])
-    if W is not None and sig2 is not None:
-        bad |= _implausible(res, orth, var, n, sig2)
+    s = _roots(core, n, d, frames[:1], imag_tol, n_fallback)  # (B, 1, N, 3); NaN: not real
+    res = candidates(s, None, frames[:1])
+    bad = res.second_pass  # here: which instances need the second pass
     if not bad.any():
         return res
     # second pass for the instances that need it: the main frame's roots plus three more frames
     redo = np.flatnonzero(bad)
-    s2 = np.concatenate([s[redo], _roots(core, n[redo], d[redo], frames[1:])], axis=1)
-    r2, _, _ = candidates(s2, redo, frames)
+    s2 = np.concatenate([s[redo], _roots(core, n[redo], d[redo], frames[1:], imag_tol, n_fallback)], axis=1)
+    r2 = candidates(s2, redo, frames)
     K = max(res.R.shape[1], r2.R.shape[1])
     out = BatchResult(np.broadcast_to(np.eye(3), (B, K, 3, 3)).copy(), np.zeros((B, K, 3)),
                       np.full((B, K), np.inf), np.zeros((B, K), bool), np.full((B, K), np.inf),
@@ -285,21 +296,6 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     out.R[redo, :k2], out.t[redo, :k2], out.cost[redo, :k2] = r2.R, r2.t, r2.cost
     out.valid[redo, :k2], out.cond[redo, :k2], out.n_real[redo] = r2.valid, r2.cond, r2.n_real
     return out
-
-
-def _implausible(r: BatchResult, orth: Array, var: Array, n: Array, sig2: Array) -> NDArray[np.bool_]:
-    """Best candidates whose orthogonality residuals are implausible for the event noise.
-
-    ``chi2 = sum_s r_s^2 / (sigma^2 a' C_s a) / S`` with ``r_s = n_s . (R d_s)`` (``orth`` (b, S)),
-    ``a = R d_s``, ``a' C_s a = |W_s' a|^2`` (``var`` (b, S)) of the best candidate and
-    ``sigma^2`` estimated from the event-plane fits; about 1 at the right rotation, and a lost
-    root (the template failing on a rare ill-conditioned instance) gives a far larger value.
-    """
-    S = np.count_nonzero(np.any(n != 0, axis=-1), axis=-1)
-    s2 = np.maximum(sig2, SIGMA2_FLOOR)[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        chi2 = np.sum(np.where(var > 0, orth * orth / (var * s2), 0.0), axis=-1) / np.maximum(S, 1)
-    return ~r.valid[:, 0] | ~(chi2 <= CHI2_REDO)
 
 
 # ---------------------------------------------------------------------------- checks
@@ -337,7 +333,7 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         raise DegenerateError(f"{solver}: no real solution (degenerate input?)")
     Rs, ts, costs, conds = res.R[0, :k], res.t[0, :k], res.cost[0, :k], res.cond[0, :k]
     # cheirality first (events in front of the camera), then the cost (candidates arrive by cost)
-    order = cheirality_order(costs, front_fractions(lines, obs, Rs, ts))
+    order = rank_order(lines, obs, Rs, ts, costs)
     Rs, ts, costs, conds = Rs[order], ts[order], costs[order], conds[order]
     # orthonormal by construction; each pose views its own rows of these fresh arrays
     unchecked = Pose._unchecked
@@ -347,7 +343,7 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         allp = [refine_pose(lines, obs, p, w) for p in poses[:top]] + poses[top:]
         aR, at = np.stack([p.R for p in allp]), np.stack([p.t for p in allp])
         allc = pose_costs(lines, obs, aR, at, w)
-        order = cheirality_order(allc, front_fractions(lines, obs, aR, at))  # indices into allp (= conds)
+        order = rank_order(lines, obs, aR, at, allc)  # indices into allp (= conds)
         kept: list[int] = []
         for i in order:  # at most 3 + k poses: drop refinements that converged to the same pose
             if all(np.linalg.norm(allp[i].R - allp[j].R) > DEDUP_TOL

@@ -427,26 +427,31 @@ def evaluate(data, x):
     return _TEMPLATE.evaluate(data, x, coefficients)
 
 
-def solve(data):
-    """All 27 complex solutions for each instance.
+def solve(data, real_tol=None, n_fallback=3):
+    """All 27 complex solutions for each instance (or only the real ones).
 
     Parameters
     ----------
     data : array-like, shape (..., 55)
         Any number of leading batch dimensions.
+    real_tol : float, optional
+        If given, compute only the solutions whose action-matrix eigenvalue is real to
+        ``|Im| <= real_tol (1 + |lambda|)`` (else the ``n_fallback`` most nearly real ones), from
+        the eigenvalues and one inverse iteration each -- faster; the others are NaN.
 
     Returns
     -------
     x : ndarray of complex, shape (..., 27, 3)
-        Solutions ``(s1, s2, s3)``; NaN for an instance whose template is singular. Real
-        roots have exactly zero imaginary part.
+        Solutions ``(s1, s2, s3)``; NaN for an instance whose template is singular (and for
+        the solutions not computed), inf for a solution at infinity. Real roots have exactly zero
+        imaginary part.
 
     Raises
     ------
     ValueError
         If the last axis of ``data`` is not 55 long.
     """
-    return _TEMPLATE.solve(data, coefficients)
+    return _TEMPLATE.solve(data, coefficients, real_tol, n_fallback)
 
 
 # Action monomial: s1
