@@ -166,8 +166,8 @@ def translations_lsq(lines: Lines3D, obs: Observations, Rs: Any) -> Array:
 def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight: float = ORTH_WEIGHT) -> Array:
     """Batched pose cost of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) -> (K,) (NaN -> inf)."""
     Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
-    return _kernels.pose_costs(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
-                               obs.event_bearing, Rs, ts, float(orth_weight) ** 2)
+    return _kernels.pose_scores(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
+                                obs.event_bearing, Rs, ts, float(orth_weight) ** 2)[0]
 
 
 def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Array:
@@ -186,8 +186,8 @@ def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Arra
     ndarray, shape (K,)
     """
     Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
-    return _kernels.front_fractions(lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing,
-                                    Rs, ts)
+    return _kernels.pose_scores(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
+                                obs.event_bearing, Rs, ts, 0.0)[1]
 
 
 #: Candidates with at least this fraction of events in front of the camera rank first.
@@ -206,8 +206,8 @@ def rank_order(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, costs: Any) 
     """:func:`cheirality_order` of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) with their ``costs``
     (K,), the front fractions computed on the way (one compiled call)."""
     Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
-    return _kernels.cheirality_rank(lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing, Rs, ts,
-                                    np.ascontiguousarray(costs, dtype=float), MIN_FRONT)
+    return _kernels.cheirality_rank(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
+                                    obs.event_bearing, Rs, ts, np.ascontiguousarray(costs, dtype=float), MIN_FRONT)
 
 
 def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,

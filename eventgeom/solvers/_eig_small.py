@@ -35,17 +35,26 @@ _RFG_MIN = _SAFMIN / (0.5 * _EPS)  # dlarfg: dlamch('S') / dlamch('E')
 
 
 @jit
-def _reflector3(alpha, x1, x2, nr):  # pragma: no cover - compiled
-    """``dlarfg`` for a vector of length ``nr`` (2 or 3): ``(beta, tau, v1, v2)`` with
-    ``(I - tau (1, v1, v2)' (1, v1, v2)) (alpha, x1, x2)' = (beta, 0, 0)'`` (``x2``, ``v2``
-    unused when ``nr == 2``)."""
-    if nr == 2:
-        xnorm = abs(x1)
-    else:
-        xnorm = math.hypot(x1, x2)
-    if xnorm == 0.0:
+def _norm2(a, b):  # pragma: no cover - compiled
+    """``sqrt(a^2 + b^2)``; ``math.hypot`` (several times slower) only where squaring would
+    overflow or lose digits to underflow."""
+    t = a * a + b * b
+    if 1e-290 < t < 1e290:
+        return math.sqrt(t)
+    return math.hypot(a, b)
+
+
+@jit
+def _reflector3(alpha, x1, x2):  # pragma: no cover - compiled
+    """``dlarfg`` for a vector of length 3 (or 2, with ``x2 = 0``): ``(beta, tau, v1, v2)`` with
+    ``(I - tau (1, v1, v2)' (1, v1, v2)) (alpha, x1, x2)' = (beta, 0, 0)'``."""
+    if x1 == 0.0 and x2 == 0.0:
         return alpha, 0.0, 0.0, 0.0
-    beta = -math.copysign(math.hypot(alpha, xnorm), alpha)
+    t = alpha * alpha + x1 * x1 + x2 * x2
+    if 1e-290 < t < 1e290:
+        beta = -math.copysign(math.sqrt(t), alpha)
+    else:
+        beta = -math.copysign(math.hypot(alpha, math.hypot(x1, x2)), alpha)
     knt = 0
     if abs(beta) < _RFG_MIN:  # beta may be inaccurate: rescale x and recompute
         rsafmn = 1.0 / _RFG_MIN
@@ -55,8 +64,7 @@ def _reflector3(alpha, x1, x2, nr):  # pragma: no cover - compiled
             x2 *= rsafmn
             beta *= rsafmn
             alpha *= rsafmn
-        xnorm = abs(x1) if nr == 2 else math.hypot(x1, x2)
-        beta = -math.copysign(math.hypot(alpha, xnorm), alpha)
+        beta = -math.copysign(math.hypot(alpha, math.hypot(x1, x2)), alpha)
     tau = (beta - alpha) / beta
     f = 1.0 / (alpha - beta)
     for _ in range(knt):
@@ -101,7 +109,7 @@ def _eig2(a, b, c, d):  # pragma: no cover - compiled
                 else:
                     break
             p = 0.5 * temp
-            tau = math.hypot(sigma, temp)
+            tau = _norm2(sigma, temp)
             cs = math.sqrt(0.5 * (1.0 + abs(sigma) / tau))
             sn = -(p / (tau * cs)) * math.copysign(1.0, sigma)
             aa = a * cs + b * sn  # [aa bb; cc dd] = [a b; c d] [cs -sn; sn cs]
@@ -145,26 +153,34 @@ def _balance(H, scale):  # pragma: no cover - compiled
     for _ in range(200):  # dgebal has no cap; it converges in a handful of sweeps
         noconv = False
         for i in range(n):
-            ca = 0.0
-            ra = 0.0
-            for k in range(n):
-                ca = max(ca, abs(H[k, i]))
-                ra = max(ra, abs(H[i, k]))
-            if ca == 0.0 or ra == 0.0:
-                continue
-            ica = 1.0 / ca
-            ira = 1.0 / ra
             c = 0.0
             r = 0.0
-            for k in range(n):  # 2-norms, scaled against overflow
-                x = H[k, i] * ica
+            ca = 0.0
+            ra = 0.0
+            for k in range(n):  # column and row 2-norms and max-norms
+                x = abs(H[k, i])
+                y = abs(H[i, k])
                 c += x * x
-                y = H[i, k] * ira
                 r += y * y
-            c = ca * math.sqrt(c)
-            r = ra * math.sqrt(r)
-            if c == 0.0 or r == 0.0:
+                ca = max(ca, x)
+                ra = max(ra, y)
+            if ca == 0.0 or ra == 0.0:
                 continue
+            if 1e-290 < c < 1e290 and 1e-290 < r < 1e290:
+                c = math.sqrt(c)
+                r = math.sqrt(r)
+            else:  # again, scaled against overflow / underflow
+                ica = 1.0 / ca
+                ira = 1.0 / ra
+                c = 0.0
+                r = 0.0
+                for k in range(n):
+                    x = H[k, i] * ica
+                    y = H[i, k] * ira
+                    c += x * x
+                    r += y * y
+                c = ca * math.sqrt(c)
+                r = ra * math.sqrt(r)
             g = r / 2.0
             f = 1.0
             s = c + r
@@ -219,7 +235,7 @@ def _hessenberg(H, v, w):  # pragma: no cover - compiled
             x = H[i + 1 + k, i] * ixm
             ss += x * x
         xnorm = xmax * math.sqrt(ss)
-        beta = -math.copysign(math.hypot(alpha, xnorm), alpha)
+        beta = -math.copysign(_norm2(alpha, xnorm), alpha)
         knt = 0
         fs = 1.0
         if abs(beta) < _RFG_MIN:  # tiny column: rescale (dlarfg)
@@ -241,13 +257,37 @@ def _hessenberg(H, v, w):  # pragma: no cover - compiled
         H[i + 1, i] = beta
         for k in range(1, m):
             H[i + 1 + k, i] = 0.0
-        for r in range(n):  # from the right: H[:, i+1:] -= tau (H[:, i+1:] v) v'
+        r = 0
+        while r + 4 <= n:  # from the right: H[:, i+1:] -= tau (H[:, i+1:] v) v'; 4 rows at a time
+            s0 = 0.0  # (4 independent sums: latency hidden, each row's sum in the usual order)
+            s1 = 0.0
+            s2 = 0.0
+            s3 = 0.0
+            for k in range(m):
+                vk = v[k]
+                s0 += H[r, i + 1 + k] * vk
+                s1 += H[r + 1, i + 1 + k] * vk
+                s2 += H[r + 2, i + 1 + k] * vk
+                s3 += H[r + 3, i + 1 + k] * vk
+            s0 *= tau
+            s1 *= tau
+            s2 *= tau
+            s3 *= tau
+            for k in range(m):
+                vk = v[k]
+                H[r, i + 1 + k] -= s0 * vk
+                H[r + 1, i + 1 + k] -= s1 * vk
+                H[r + 2, i + 1 + k] -= s2 * vk
+                H[r + 3, i + 1 + k] -= s3 * vk
+            r += 4
+        while r < n:
             s = 0.0
             for k in range(m):
                 s += H[r, i + 1 + k] * v[k]
             s *= tau
             for k in range(m):
                 H[r, i + 1 + k] -= s * v[k]
+            r += 1
         for j in range(m):  # from the left: H[i+1:, i+1:] -= tau v (v' H[i+1:, i+1:])
             w[j] = 0.0
         for k in range(m):
@@ -258,6 +298,32 @@ def _hessenberg(H, v, w):  # pragma: no cover - compiled
             tvk = tau * v[k]
             for j in range(m):
                 H[i + 1 + k, i + 1 + j] -= tvk * w[j]
+
+
+@jit
+def _rows3(r0, r1, r2, lo, hi, v2, v3, t1, t2, t3):  # pragma: no cover - compiled
+    """Reflector ``I - t1 (1, v2, v3)' (1, v2, v3)`` applied from the left to rows ``r0, r1, r2``,
+    columns ``lo:hi``. (Unsigned indices: no negative-index wrap-around code, so LLVM vectorises.)"""
+    for jj in range(hi - lo):
+        j = np.uintp(lo + jj)
+        s = r0[j] + v2 * r1[j] + v3 * r2[j]
+        r0[j] -= s * t1
+        r1[j] -= s * t2
+        r2[j] -= s * t3
+
+
+@jit
+def _cols3(H, lo, hi, k, v2, v3, t1, t2, t3):  # pragma: no cover - compiled
+    """The same reflector from the right to columns ``k, k+1, k+2`` of ``H``, rows ``lo:hi``."""
+    k0 = np.uintp(k)
+    k1 = np.uintp(k + 1)
+    k2 = np.uintp(k + 2)
+    for jj in range(hi - lo):
+        j = np.uintp(lo + jj)
+        s = H[j, k0] + v2 * H[j, k1] + v3 * H[j, k2]
+        H[j, k0] -= s * t1
+        H[j, k1] -= s * t2
+        H[j, k2] -= s * t3
 
 
 @jit
@@ -360,23 +426,25 @@ def _hqr(H, wr, wi, itmax):  # pragma: no cover - compiled
             v2 = 0.0
             v3 = 0.0
             while True:
+                hmm = H[m, m]
                 h21s = H[m + 1, m]
-                s = abs(H[m, m] - rt2r) + abs(rt2i) + abs(h21s)
-                h21s = H[m + 1, m] / s
-                v1 = h21s * H[m, m + 1] + (H[m, m] - rt1r) * ((H[m, m] - rt2r) / s) - rt1i * (rt2i / s)
-                v2 = h21s * (H[m, m] + H[m + 1, m + 1] - rt1r - rt2r)
+                s = abs(hmm - rt2r) + abs(rt2i) + abs(h21s)
+                inv = 1.0 / s
+                h21s *= inv
+                v1 = h21s * H[m, m + 1] + (hmm - rt1r) * ((hmm - rt2r) * inv) - rt1i * (rt2i * inv)
+                v2 = h21s * (hmm + H[m + 1, m + 1] - rt1r - rt2r)
                 v3 = h21s * H[m + 2, m + 1]
-                s = abs(v1) + abs(v2) + abs(v3)
-                v1 /= s
-                v2 /= s
-                v3 /= s
                 if m == l:
                     break
-                h00 = abs(H[m, m - 1]) * (abs(v2) + abs(v3))
-                h01 = abs(v1) * (abs(H[m - 1, m - 1]) + abs(H[m, m]) + abs(H[m + 1, m + 1]))
+                h00 = abs(H[m, m - 1]) * (abs(v2) + abs(v3))  # (homogeneous in v: normalised after)
+                h01 = abs(v1) * (abs(H[m - 1, m - 1]) + abs(hmm) + abs(H[m + 1, m + 1]))
                 if h00 <= ulp * h01:
                     break
                 m -= 1
+            s = abs(v1) + abs(v2) + abs(v3)
+            v1 /= s
+            v2 /= s
+            v3 /= s
             # double-shift QR sweep on rows / columns l .. i, chasing the bulge from m
             for k in range(m, i):
                 nr = min(3, i - k + 1)
@@ -384,7 +452,7 @@ def _hqr(H, wr, wi, itmax):  # pragma: no cover - compiled
                     v1 = H[k, k - 1]
                     v2 = H[k + 1, k - 1]
                     v3 = H[k + 2, k - 1] if nr == 3 else 0.0
-                beta, t1, v2, v3 = _reflector3(v1, v2, v3, nr)
+                beta, t1, v2, v3 = _reflector3(v1, v2, v3)
                 if k > m:
                     H[k, k - 1] = beta
                     H[k + 1, k - 1] = 0.0
@@ -395,16 +463,8 @@ def _hqr(H, wr, wi, itmax):  # pragma: no cover - compiled
                 t2 = t1 * v2
                 if nr == 3:
                     t3 = t1 * v3
-                    for j in range(k, i + 1):
-                        s = H[k, j] + v2 * H[k + 1, j] + v3 * H[k + 2, j]
-                        H[k, j] -= s * t1
-                        H[k + 1, j] -= s * t2
-                        H[k + 2, j] -= s * t3
-                    for j in range(l, min(k + 3, i) + 1):
-                        s = H[j, k] + v2 * H[j, k + 1] + v3 * H[j, k + 2]
-                        H[j, k] -= s * t1
-                        H[j, k + 1] -= s * t2
-                        H[j, k + 2] -= s * t3
+                    _rows3(H[k], H[k + 1], H[k + 2], k, i + 1, v2, v3, t1, t2, t3)
+                    _cols3(H, l, min(k + 3, i) + 1, k, v2, v3, t1, t2, t3)
                 else:
                     for j in range(k, i + 1):
                         s = H[k, j] + v2 * H[k + 1, j]

@@ -26,8 +26,8 @@ import numpy as np
 from numba import njit, types
 from numba.extending import get_cython_function_address
 
-__all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3", "pose_costs",
-           "front_fractions", "cheirality_rank", "translations", "conditioning_frame", "abs_lin_solve",
+__all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3",
+           "pose_scores", "cheirality_rank", "translations", "conditioning_frame", "abs_lin_solve",
            "pol_candidates", "pol_slice_arrays"]
 
 
@@ -306,69 +306,59 @@ OK, CONCURRENT, RANK_DEFICIENT = 0, 1, 2
 
 
 @jit
-def pose_costs(D, Mo, sl, n, es, h, Rs, ts, w2):  # pragma: no cover - compiled
-    """Pose cost ``sum_e dist_e^2 + w2 sum_s (n_s . R d_s)^2`` of each candidate (K,); NaN -> inf."""
+def _slice_lines(D, Mo, sl, R, t, a, l):  # pragma: no cover - compiled
+    """Fill ``a = R d_s`` and ``l = R m_s + t x R d_s`` (S, 3): each slice's line in the camera."""
+    for s in range(sl.shape[0]):
+        d, m = D[sl[s]], Mo[sl[s]]
+        for i in range(3):
+            a[s, i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
+            l[s, i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+        l[s, 0] += t[1] * a[s, 2] - t[2] * a[s, 1]
+        l[s, 1] += t[2] * a[s, 0] - t[0] * a[s, 2]
+        l[s, 2] += t[0] * a[s, 1] - t[1] * a[s, 0]
+
+
+@jit
+def pose_scores(D, Mo, sl, n, es, h, Rs, ts, w2):  # pragma: no cover - compiled
+    """Pose cost and cheirality of each candidate: ``(costs (K,), front (K,))``.
+
+    ``cost = sum_e dist_e^2 + w2 sum_s (n_s . R d_s)^2`` (NaN -> inf), ``dist_e = h . l / |l_xy|``;
+    ``front``: fraction of events whose point on the line lies in front of the camera,
+    ``l . (h x a) > 0`` with ``a = R d``, ``l = R m + t x a`` (NaN without events).
+    """
     K, S, E = Rs.shape[0], sl.shape[0], es.shape[0]
-    out = np.empty(K)
+    costs = np.empty(K)
+    front = np.empty(K)
     a = np.empty((S, 3))
     l = np.empty((S, 3))
     for k in range(K):
-        R, t = Rs[k], ts[k]
+        _slice_lines(D, Mo, sl, Rs[k], ts[k], a, l)
         orth = 0.0
         for s in range(S):
-            d, m = D[sl[s]], Mo[sl[s]]
-            for i in range(3):
-                a[s, i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
-                l[s, i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
-            l[s, 0] += t[1] * a[s, 2] - t[2] * a[s, 1]
-            l[s, 1] += t[2] * a[s, 0] - t[0] * a[s, 2]
-            l[s, 2] += t[0] * a[s, 1] - t[1] * a[s, 0]
             r = n[s, 0] * a[s, 0] + n[s, 1] * a[s, 1] + n[s, 2] * a[s, 2]
             orth += r * r
         dist = 0.0
+        n_front = 0
         for e in range(E):
             s = es[e]
             num = h[e, 0] * l[s, 0] + h[e, 1] * l[s, 1] + h[e, 2] * l[s, 2]
             dist += num * num / (l[s, 0] * l[s, 0] + l[s, 1] * l[s, 1])
-        c = dist + w2 * orth
-        out[k] = c if np.isfinite(c) else np.inf
-    return out
-
-
-@jit
-def front_fractions(D, Mo, sl, es, h, Rs, ts):  # pragma: no cover - compiled
-    """Fraction of events in front of the camera per candidate (K,): ``l . (h x a) > 0``."""
-    K, S, E = Rs.shape[0], sl.shape[0], es.shape[0]
-    out = np.empty(K)
-    a = np.empty((S, 3))
-    l = np.empty((S, 3))
-    for k in range(K):
-        R, t = Rs[k], ts[k]
-        for s in range(S):
-            d, m = D[sl[s]], Mo[sl[s]]
-            for i in range(3):
-                a[s, i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
-                l[s, i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
-            l[s, 0] += t[1] * a[s, 2] - t[2] * a[s, 1]
-            l[s, 1] += t[2] * a[s, 0] - t[0] * a[s, 2]
-            l[s, 2] += t[0] * a[s, 1] - t[1] * a[s, 0]
-        front = 0
-        for e in range(E):
-            s = es[e]
             x0 = h[e, 1] * a[s, 2] - h[e, 2] * a[s, 1]
             x1 = h[e, 2] * a[s, 0] - h[e, 0] * a[s, 2]
             x2 = h[e, 0] * a[s, 1] - h[e, 1] * a[s, 0]
             if l[s, 0] * x0 + l[s, 1] * x1 + l[s, 2] * x2 > 0.0:
-                front += 1
-        out[k] = front / E if E else np.nan
-    return out
+                n_front += 1
+        c = dist + w2 * orth
+        costs[k] = c if np.isfinite(c) else np.inf
+        front[k] = n_front / E if E else np.nan
+    return costs, front
 
 
 @jit
-def cheirality_rank(D, Mo, sl, es, h, Rs, ts, costs, min_front):  # pragma: no cover - compiled
+def cheirality_rank(D, Mo, sl, n, es, h, Rs, ts, costs, min_front):  # pragma: no cover - compiled
     """Order (K,) of candidates: front fraction ``>= min_front`` first, then by cost, then index
-    (``numpy.lexsort((costs, front < min_front))``, with the fractions of :func:`front_fractions`)."""
-    front = front_fractions(D, Mo, sl, es, h, Rs, ts)
+    (``numpy.lexsort((costs, front < min_front))``, with the fractions of :func:`pose_scores`)."""
+    front = pose_scores(D, Mo, sl, n, es, h, Rs, ts, 0.0)[1]
     K = costs.shape[0]
     order = np.argsort(costs, kind="mergesort")  # stable: ties keep the index order
     out = np.empty(K, dtype=np.int64)
@@ -538,11 +528,10 @@ def abs_lin_solve(D, Mo, sl, n, es, h, lines, normalize, w2):  # pragma: no cove
     tn = translations(D, Mn, sl, es, h, Rs)
     for q in range(2):  # back to the given frame: t = t_n / k - R c
         ts[q] = tn[q] / k - mv3(Rs[q], c)
-    costs = pose_costs(D, Mo, sl, n, es, h, Rs, ts, w2)
+    costs, front = pose_scores(D, Mo, sl, n, es, h, Rs, ts, w2)
     for q in range(2):  # a pose without translation (rows of rank < 3) has cost inf; zero its t
         if not (np.isfinite(ts[q, 0]) and np.isfinite(ts[q, 1]) and np.isfinite(ts[q, 2])):
             ts[q] = 0.0
-    front = front_fractions(D, Mo, sl, es, h, Rs, ts)
     return OK, Rs, ts, costs, front, sv
 
 
