@@ -4,7 +4,10 @@
 so that numba compiles it into the caller (no per-call overhead of the external ``dgeev``, no
 BLAS, no allocation inside the iteration):
 
-1. balancing by powers of 2 (``dgebal`` with ``job = 'S'``: scaling, no permutation) -- exact, and
+0. a matrix with ``max |a_ij|`` outside ``[1e-100, 1e100]`` is first scaled to ``~1`` by a power of 2
+   (as ``dgeev`` does, against underflow / overflow);
+1. balancing (``dgebal`` with ``job = 'B'``): eigenvalues isolated by a row or column that is zero
+   off the diagonal are read off (exactly), the rest is scaled by powers of 2 -- exact, and
    essential for the badly scaled action matrices of elimination templates;
 2. Householder reduction to upper Hessenberg form (``dgehd2``; the reflectors are not kept);
 3. Francis implicit double-shift QR on the active window only (``dlahqr`` with ``wantt = wantz =
@@ -13,8 +16,15 @@ BLAS, no allocation inside the iteration):
    10 iterations without deflation, and ``dlanv2`` for the final 2x2 blocks (complex-conjugate
    pairs exactly conjugate; real pairs split stably).
 
-Meant for ``n`` up to a few dozen (the 8x8 and 27x27 action matrices of :mod:`._gen`); the cost is
-``O(n^3)`` like LAPACK's, the gain is mostly the call overhead for small ``n``.
+Meant for ``n`` up to a few dozen (the 8x8 and 27x27 action matrices of :mod:`._gen`). The
+arithmetic is LAPACK's (``O(n^3)``, ~1.6 sweeps per eigenvalue); the gain is the call overhead at
+small ``n`` and, at all ``n``, inner loops inlined into one compiled function: on this project's
+2-core machine ~3.8 us for an 8x8 and ~46 us for a 27x27 action matrix, against ~8.7 us and ~88 us
+for ``_kernels.eig_real(A, False, work)`` (both in a compiled loop).
+
+Implementation notes: ``math.hypot`` is several times slower than ``sqrt(a*a + b*b)`` here, so it
+is used only where squares would over- or underflow; the 3-row / 3-column reflector updates index
+with unsigned integers (no negative-index wrap-around code, so LLVM can vectorise them).
 """
 
 from __future__ import annotations
@@ -169,18 +179,12 @@ def _balance(H, scale):  # pragma: no cover - compiled
             if 1e-290 < c < 1e290 and 1e-290 < r < 1e290:
                 c = math.sqrt(c)
                 r = math.sqrt(r)
-            else:  # again, scaled against overflow / underflow
-                ica = 1.0 / ca
-                ira = 1.0 / ra
+            else:  # again, without overflow or underflow
                 c = 0.0
                 r = 0.0
                 for k in range(n):
-                    x = H[k, i] * ica
-                    y = H[i, k] * ira
-                    c += x * x
-                    r += y * y
-                c = ca * math.sqrt(c)
-                r = ra * math.sqrt(r)
+                    c = math.hypot(c, H[k, i])
+                    r = math.hypot(r, H[i, k])
             g = r / 2.0
             f = 1.0
             s = c + r
@@ -217,6 +221,18 @@ def _balance(H, scale):  # pragma: no cover - compiled
 
 
 @jit
+def _vnorm(v, m, ss):  # pragma: no cover - compiled
+    """2-norm of ``v[1:m]`` given ``ss``, its sum of squares: ``sqrt(ss)``, or where that over- or
+    underflowed, accumulated by ``math.hypot`` (no overflow, subnormals kept)."""
+    if 1e-290 < ss < 1e290:
+        return math.sqrt(ss)
+    r = 0.0
+    for k in range(1, m):
+        r = math.hypot(r, v[k])
+    return r
+
+
+@jit
 def _hessenberg(H, v, w):  # pragma: no cover - compiled
     """``dgehd2`` in place without keeping the reflectors: ``H <- Q' H Q`` upper Hessenberg
     (entries below the first subdiagonal set to 0). ``v``, ``w``: workspaces (n,)."""
@@ -225,33 +241,35 @@ def _hessenberg(H, v, w):  # pragma: no cover - compiled
         m = n - i - 1  # reflector acts on rows / columns i+1 .. n-1
         alpha = H[i + 1, i]
         xmax = 0.0
-        for k in range(1, m):
-            xmax = max(xmax, abs(H[i + 1 + k, i]))
-        if xmax == 0.0:
-            continue  # tau = 0: H(i) = I
-        ixm = 1.0 / xmax
         ss = 0.0
         for k in range(1, m):
-            x = H[i + 1 + k, i] * ixm
+            x = H[i + 1 + k, i]
+            v[k] = x
+            xmax = max(xmax, abs(x))
             ss += x * x
-        xnorm = xmax * math.sqrt(ss)
+        if xmax == 0.0:
+            continue  # tau = 0: H(i) = I
+        xnorm = _vnorm(v, m, ss)
         beta = -math.copysign(_norm2(alpha, xnorm), alpha)
         knt = 0
-        fs = 1.0
         if abs(beta) < _RFG_MIN:  # tiny column: rescale (dlarfg)
             rsafmn = 1.0 / _RFG_MIN
             while abs(beta) < _RFG_MIN and knt < 20:
                 knt += 1
-                fs *= rsafmn
+                for k in range(1, m):
+                    v[k] *= rsafmn
                 beta *= rsafmn
                 alpha *= rsafmn
-            xnorm *= fs
-            beta = -math.copysign(math.hypot(alpha, xnorm), alpha)
+            ss = 0.0
+            for k in range(1, m):
+                ss += v[k] * v[k]
+            xnorm = _vnorm(v, m, ss)
+            beta = -math.copysign(_norm2(alpha, xnorm), alpha)
         tau = (beta - alpha) / beta
-        f = fs / (alpha - beta)
+        f = 1.0 / (alpha - beta)
         v[0] = 1.0
         for k in range(1, m):
-            v[k] = H[i + 1 + k, i] * f
+            v[k] *= f
         for _ in range(knt):
             beta *= _RFG_MIN
         H[i + 1, i] = beta
@@ -303,7 +321,7 @@ def _hessenberg(H, v, w):  # pragma: no cover - compiled
 @jit
 def _rows3(r0, r1, r2, lo, hi, v2, v3, t1, t2, t3):  # pragma: no cover - compiled
     """Reflector ``I - t1 (1, v2, v3)' (1, v2, v3)`` applied from the left to rows ``r0, r1, r2``,
-    columns ``lo:hi``. (Unsigned indices: no negative-index wrap-around code, so LLVM vectorises.)"""
+    columns ``lo:hi`` (unsigned indices: see the module notes)."""
     for jj in range(hi - lo):
         j = np.uintp(lo + jj)
         s = r0[j] + v2 * r1[j] + v3 * r2[j]
@@ -489,6 +507,41 @@ def _hqr(H, wr, wi, itmax):  # pragma: no cover - compiled
 
 
 @jit
+def _isolate(H, keep):  # pragma: no cover - compiled
+    """``dgebal``'s permutation step, as index sets: repeatedly set ``keep[j] = 0`` for an index
+    ``j`` whose row or whose column is zero off the diagonal within the indices still kept (then
+    ``H[j, j]`` is an eigenvalue: a symmetric permutation makes ``H`` block upper triangular with
+    that 1x1 block). ``keep[j] = 1`` for the rest; returns their number. About ``n`` operations
+    for a matrix without such rows or columns (each test stops at the first nonzero)."""
+    n = H.shape[0]
+    for j in range(n):
+        keep[j] = 1
+    nh = n
+    changed = True
+    while changed and nh > 1:
+        changed = False
+        for j in range(n):
+            if keep[j] == 0:
+                continue
+            isolated = True
+            for k in range(n):
+                if k != j and keep[k] == 1 and H[j, k] != 0.0:
+                    isolated = False
+                    break
+            if not isolated:
+                isolated = True
+                for k in range(n):
+                    if k != j and keep[k] == 1 and H[k, j] != 0.0:
+                        isolated = False
+                        break
+            if isolated:
+                keep[j] = 0
+                nh -= 1
+                changed = True
+    return nh
+
+
+@jit
 def eigvals_small(A):  # pragma: no cover - compiled
     """Eigenvalues of a small real square matrix, without LAPACK (for ``n`` up to a few dozen).
 
@@ -506,18 +559,20 @@ def eigvals_small(A):  # pragma: no cover - compiled
         False if ``A`` has a non-finite entry (``w`` all NaN) or the QR iteration did not converge
         within ``30 max(n, 10)`` sweeps in total (``w`` partly undefined): fall back to LAPACK.
 
-    Balancing (powers of 2), Householder Hessenberg reduction and Francis double-shift QR as in
-    LAPACK's ``dgeev`` (``dgebal``, ``dgehd2``, ``dlahqr``): backward stable, so accurate to
-    ``~eps |A|`` (after balancing) for well-conditioned eigenvalues.
+    Balancing (isolated eigenvalues, then powers of 2), Householder Hessenberg reduction and Francis
+    double-shift QR as in LAPACK's ``dgeev`` (``dgebal``, ``dgehd2``, ``dlahqr``): backward
+    stable, so accurate to ``~eps |A|`` (after balancing) for well-conditioned eigenvalues.
     """
     n = A.shape[0]
     w = np.empty(n, np.complex128)
     H = np.empty((n, n))
+    anrm = 0.0  # max |a_ij|
     finite = True
     for i in range(n):
         for j in range(n):
             x = A[i, j]
             H[i, j] = x
+            anrm = max(anrm, abs(x))
             if not math.isfinite(x):
                 finite = False
     if not finite:
@@ -529,13 +584,46 @@ def eigvals_small(A):  # pragma: no cover - compiled
     if n == 1:
         w[0] = complex(H[0, 0], 0.0)
         return w, True
-    v = np.empty(n)
-    u = np.empty(n)
-    _balance(H, v)
-    _hessenberg(H, v, u)
+    keep = np.empty(n, np.intp)
+    nh = _isolate(H, keep)
+    G = H
+    if nh < n:  # isolated eigenvalues first, then the principal submatrix of the rest
+        k = 0
+        for j in range(n):
+            if keep[j] == 0:
+                w[k] = complex(H[j, j], 0.0)
+                k += 1
+        if nh <= 1:
+            for j in range(n):
+                if keep[j] == 1:
+                    w[k] = complex(H[j, j], 0.0)
+            return w, True
+        G = np.empty((nh, nh))
+        anrm = 0.0
+        ii = 0
+        for i in range(n):
+            if keep[i] == 1:
+                jj = 0
+                for j in range(n):
+                    if keep[j] == 1:
+                        G[ii, jj] = H[i, j]
+                        anrm = max(anrm, abs(H[i, j]))
+                        jj += 1
+                ii += 1
+    e = 0  # as dgeev: bring a tiny or huge matrix to |A| ~ 1 (by a power of 2: exact)
+    if anrm > 0.0 and not 1e-100 < anrm < 1e100:
+        e = math.frexp(anrm)[1]
+        for i in range(nh):
+            for j in range(nh):
+                G[i, j] = math.ldexp(G[i, j], -e)
+    v = np.empty(nh)
+    u = np.empty(nh)
+    _balance(G, v)
+    _hessenberg(G, v, u)
     wr = v  # the workspaces are free again
     wi = u
-    ok = _hqr(H, wr, wi, 30 * max(n, 10))
-    for i in range(n):
-        w[i] = complex(wr[i], wi[i])
+    ok = _hqr(G, wr, wi, 30 * max(nh, 10))
+    k = n - nh
+    for i in range(nh):
+        w[k + i] = complex(math.ldexp(wr[i], e), math.ldexp(wi[i], e)) if e != 0 else complex(wr[i], wi[i])
     return w, ok

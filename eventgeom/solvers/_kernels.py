@@ -722,10 +722,10 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
 
     Returns
     -------
-    R (B, F N, 3, 3), t (B, F N, 3), cost (B, F N), valid (B, F N), cond (B, F N), n_real (B,),
-    redo (B,)
-        Best first by cost, valid first. See :mod:`eventgeom.solvers.abs_pol` (steps 2-6 of its
-        pipeline); ``redo``: the instance needs the second pass.
+    R (B, K, 3, 3), t (B, K, 3), cost (B, K), valid (B, K), cond (B, K), n_real (B,), redo (B,)
+        Best first by cost, valid first; ``K`` the largest number of valid candidates (>= 1). See
+        :mod:`eventgeom.solvers.abs_pol` (steps 2-6 of its pipeline); ``redo``: the instance needs
+        the second pass.
     """
     B, F, N = roots.shape[0], roots.shape[1], roots.shape[2]
     S = d.shape[1]
@@ -737,6 +737,7 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
     k_out = np.full((B, K), np.inf)
     n_real = np.zeros(B, dtype=np.int64)
     redo = np.zeros(B, dtype=np.bool_)
+    kmax = 0
     Rk = np.empty((K, 3, 3))
     tk = np.empty((K, 3))
     ck = np.empty(K)
@@ -848,7 +849,10 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
             redo[bi] = True
         for ii in range(pos, K):
             R_out[bi, ii] = np.eye(3)
-    return R_out, t_out, c_out, v_out, k_out, n_real, redo
+        kmax = max(kmax, pos)
+    kmax = max(kmax, 1)  # trimmed to the widest instance
+    return (R_out[:, :kmax], t_out[:, :kmax], c_out[:, :kmax], v_out[:, :kmax], k_out[:, :kmax], n_real,
+            redo)
 
 
 @jit

@@ -242,7 +242,7 @@ def _roots(core: ModuleType, n: Array, d: Array, Qs: Array, imag_tol: float | No
     With ``imag_tol`` only the (nearly) real ones (the generated ``solve(data, real_tol)``; NaN
     for the others), else all (complex)."""
     dq = d[:, None] @ np.swapaxes(Qs, -1, -2)  # Q_k d_s: (B, F, S, 3)
-    nq = np.broadcast_to(n[:, None], dq.shape)
+    nq = n[:, None].repeat(Qs.shape[0], axis=1)
     return np.asarray(core.solve(core.pack(nq, dq), imag_tol, n_fallback))
 
 
@@ -269,11 +269,9 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
 
     def candidates(s: Array, idx: NDArray[np.intp] | None, Qs: Array) -> BatchResult:
         sub = (lambda x: x) if idx is None else (lambda x: x[idx])
-        R, t, cost, valid, cond, n_real, redo = _kernels.pol_candidates(
+        return BatchResult(*_kernels.pol_candidates(
             s, Qs, sub(d), sub(m), sub(n), sub(G), sub(Wk), w * w, imag_tol, n_fallback, polish_steps,
-            weighted, DEDUP_TOL, large, sub(verify), CHI2_REDO)
-        K = max(int(valid.sum(axis=1).max(initial=0)), 1)
-        return BatchResult(R[:, :K], t[:, :K], cost[:, :K], valid[:, :K], cond[:, :K], n_real, redo)
+            weighted, DEDUP_TOL, large, sub(verify), CHI2_REDO))
 
     s = _roots(core, n, d, frames[:1], imag_tol, n_fallback)  # (B, 1, N, 3); NaN: not real
     res = candidates(s, None, frames[:1])
