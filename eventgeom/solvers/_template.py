@@ -11,10 +11,14 @@ the action matrix ``M`` (``M b(x) = x_a b(x)`` on the quotient basis ``b``) has 
 the solutions, so ``x_k = v[sol_num[k]] / v[sol_den]``. Optionally the real roots get guarded Newton
 steps on the original equations.
 
-Filling, solving and reading off run in compiled loops (numba, :func:`jit`); the eigen-solve of
-the action matrices is one batched ``numpy.linalg.eig`` (numba's ``eig`` rejects real matrices
-with complex eigenvalues). The generated modules compile their coefficient code with the same
-:func:`jit`.
+Everything runs in one compiled loop over the instances (numba, :func:`jit`; the generated
+modules compile their coefficient code with the same decorator): the fill; ``C0^-1 C1`` by
+:func:`~eventgeom.solvers._kernels.lu_solve` (Gaussian elimination that skips the template's zero
+multipliers: 2-2.8x faster than LAPACK here); the eigen-solve either in full, eigenvectors
+included, by LAPACK's dgeev (:func:`~eventgeom.solvers._kernels.eig_real`), or -- for the real
+solutions only (``real_tol``) -- the eigenvalues by the compiled QR algorithm of
+:mod:`eventgeom.solvers._eig_small` (dgeev as fallback) and one inverse iteration per real
+eigenvalue on the reduced eigenvector system (:func:`_eigenvector_chains`).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _kernels
+from ._eig_small import eigvals_small
 from ._kernels import jit
 
 __all__ = ["Template", "jit"]
@@ -262,9 +267,14 @@ def _solve_template(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x
                 M[red_rows[i], j] = -X[red_x[i], j]
         if not np.all(np.isfinite(M)):
             continue
-        w, V, info = _kernels.eig_real(M, real_tol < 0, work)
-        if info != 0:
-            continue
+        ok = False
+        if real_tol >= 0:  # eigenvalues only: the compiled QR algorithm, of the transpose (same
+            # eigenvalues, ~40x smaller errors on the ill-conditioned ones of these matrices)
+            w, ok = eigvals_small(M.T)
+        if not ok:
+            w, V, info = _kernels.eig_real(M, real_tol < 0, work)
+            if info != 0:
+                continue
         if real_tol < 0:  # every solution from its eigenvector
             for k in range(N):
                 den = V[sol_den, k]
