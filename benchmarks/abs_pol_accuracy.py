@@ -10,8 +10,9 @@ Targets (issue 3): ``abs_pol`` without polish at least as accurate as the refere
 method (median 0.12 deg, 90th percentile 0.29 deg, 0.65 % translation, measured with ground-truth
 root choice); with polish ``refine=True`` <= 0.055 deg / 0.27 % (median).
 
-Rows: ``abs_pol`` (default: root polish 1 GN step on the true orthogonality cost), ``abs_pol
-raw roots`` (``polish_steps=0``: the minimiser of the unnormalised Cayley cost),
+Rows: ``abs_pol`` (default: 2 variance-weighted Gauss-Newton steps of the root polish on the
+orthogonality residuals, :mod:`eventgeom.solvers.abs_pol` step 4), ``abs_pol raw roots``
+(``polish_steps=0``: the minimiser of the unnormalised Cayley cost),
 ``abs_pol refine=True``.
 
 Usage::

@@ -678,3 +678,17 @@ def test_eig_real_and_null_vector():
                 v = _kernels.null_vector(B)
                 assert abs(np.linalg.norm(v) - 1) <= 10 * EPS
                 assert np.linalg.norm(B @ v) <= 4 * n * EPS * np.linalg.norm(B)
+
+
+def test_import_does_not_load_numba():
+    """DESIGN.md: numpy/scipy only at import time; the compiled kernels load on the first solve."""
+    import subprocess
+    import sys
+
+    code = ("import sys, eventgeom, eventgeom.solvers, eventgeom.experiments, eventgeom.cli; "
+            "assert 'numba' not in sys.modules, 'numba imported'; "
+            "import numpy as np; from eventgeom.simulate import reference_scene; "
+            "sc = reference_scene(np.random.default_rng(0)); "
+            "eventgeom.solvers.abs_lin(sc.lines, sc.obs.window(0)); "
+            "assert 'numba' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
