@@ -194,27 +194,38 @@ class Template:
 
 # ---------------------------------------------------------------------------- compiled kernels
 @jit
-def _action_matrices(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x):  # pragma: no cover
-    """``M[b] = M0`` with rows ``red_rows`` set to ``-X[red_x]``, ``X = C0^-1 C1`` (NaN if singular)."""
-    B, N = c.shape[0], M0.shape[0]
-    M = np.empty((B, N, N))
-    C0 = np.zeros(rows * rows)  # entries outside c0_idx are structural zeros: set once
-    C1 = np.zeros(rows * N)
-    for b in range(B):
-        for i in range(c0_idx.shape[0]):
-            C0[c0_idx[i]] = c[b, c0_src[i]]
-        for i in range(c1_idx.shape[0]):
-            C1[c1_idx[i]] = c[b, c1_src[i]]
-        M[b] = M0
-        try:
-            X = np.linalg.solve(C0.reshape(rows, rows), C1.reshape(rows, N))
-        except Exception:  # singular C0: this instance only
-            M[b] = np.nan
-            continue
+def _action_matrix(cb, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x, C0, C1):  # pragma: no cover
+    """One instance's action matrix from its coefficients ``cb``: ``M0`` with rows ``red_rows`` set
+    to ``-X[red_x]``, ``X = C0^-1 C1``. ``C0``, ``C1``: flat work buffers whose entries outside the
+    index arrays are zero. Returns ``(M, ok)``; ``ok`` is False for a singular ``C0``."""
+    N = M0.shape[0]
+    for i in range(c0_idx.shape[0]):
+        C0[c0_idx[i]] = cb[c0_src[i]]
+    for i in range(c1_idx.shape[0]):
+        C1[c1_idx[i]] = cb[c1_src[i]]
+    M = M0.copy()
+    X, ok = _kernels.lu_solve(C0.reshape(rows, rows), C1.reshape(rows, N))
+    if ok:
         for i in range(red_rows.shape[0]):
             for j in range(N):
-                M[b, red_rows[i], j] = -X[red_x[i], j]
-    return M
+                M[red_rows[i], j] = -X[red_x[i], j]
+        ok = np.all(np.isfinite(M))
+    return M, ok
+
+
+@jit
+def _action_matrices(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x):  # pragma: no cover
+    """Action matrices (B, N, N) of every instance (NaN for a singular ``C0``)."""
+    B, N = c.shape[0], M0.shape[0]
+    out = np.empty((B, N, N))
+    C0 = np.zeros(rows * rows)
+    C1 = np.zeros(rows * N)
+    for b in range(B):
+        M, ok = _action_matrix(c[b], c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x, C0, C1)
+        out[b] = M
+        if not ok:
+            out[b] = np.nan
+    return out
 
 
 def _eigenvector_chains(N: int, unit_rows: IntArray, unit_cols: IntArray) -> tuple[IntArray, IntArray, IntArray]:
@@ -254,18 +265,8 @@ def _solve_template(c, c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x
     A = np.empty((F, F))
     lampow = np.empty(N)
     for b in range(B):
-        for i in range(c0_idx.shape[0]):
-            C0[c0_idx[i]] = c[b, c0_src[i]]
-        for i in range(c1_idx.shape[0]):
-            C1[c1_idx[i]] = c[b, c1_src[i]]
-        X, ok = _kernels.lu_solve(C0.reshape(rows, rows), C1.reshape(rows, N))
+        M, ok = _action_matrix(c[b], c0_idx, c0_src, c1_idx, c1_src, rows, M0, red_rows, red_x, C0, C1)
         if not ok:  # singular C0: this instance has no solutions (NaN)
-            continue
-        M = M0.copy()
-        for i in range(red_rows.shape[0]):
-            for j in range(N):
-                M[red_rows[i], j] = -X[red_x[i], j]
-        if not np.all(np.isfinite(M)):
             continue
         ok = False
         if real_tol >= 0:  # eigenvalues only: the compiled QR algorithm, of the transpose (same
