@@ -31,6 +31,7 @@ rerunning, and ``redraw=True`` only redraws the figures from the cache.
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import inspect
 import json
@@ -207,7 +208,10 @@ def get_solver(name: str) -> Callable[..., Any]:
     raise MissingSolver(f"solver {name!r} is not available in eventgeom.solvers")
 
 
+@functools.lru_cache(maxsize=256)
 def _accepts(fn: Callable[..., Any], kw: str) -> bool:
+    """Whether ``fn`` takes keyword ``kw`` (cached: ``inspect.signature`` costs tens of
+    microseconds, which would show in :func:`measure_runtime`)."""
     try:
         return kw in inspect.signature(fn).parameters
     except (TypeError, ValueError):
@@ -229,10 +233,23 @@ class _Trial:
     obs0: Any
     rng: np.random.Generator
     poses: dict[str, Pose] = field(default_factory=dict)
+    #: Timing run (:func:`measure_runtime`): solvers are called as a user calls them, with their
+    #: defaults -- no diagnostics (``return_info``) and no per-method frame generator.
+    timing: bool = False
 
     def method_rng(self, name: str) -> np.random.Generator:
         """A generator of its own for method ``name`` (so methods do not perturb each other)."""
         return np.random.default_rng(np.random.SeedSequence((self.key, zlib.crc32(name.encode()))))
+
+    def call(self, fn: Callable[..., Any], name: str, *args: Any, **kw: Any) -> tuple[list[Any], float, int]:
+        """Call solver ``fn`` (registered as ``name``) with diagnostics and its own frame generator
+        (if it takes one), or plainly in a timing run; -> (results, condition, n)."""
+        if self.timing:
+            res = list(fn(*args, **kw))
+            return res, np.nan, len(res)
+        if _accepts(fn, "rng"):
+            kw["rng"] = self.method_rng(name)
+        return _info_call(fn, *args, **kw)
 
     @property
     def key(self) -> int:
@@ -261,10 +278,8 @@ def _solver_method(solver: str, *, refine: bool | None = None, all_windows: bool
             if not _accepts(fn, k):
                 raise MissingSolver(f"{solver} has no option {k!r}")
             kw[k] = v
-        if _accepts(fn, "rng"):
-            kw["rng"] = tr.method_rng(solver)
         obs = tr.scene.obs if all_windows else tr.obs0
-        return _info_call(fn, tr.scene.lines, obs, **kw)
+        return tr.call(fn, solver, tr.scene.lines, obs, **kw)
     return run
 
 
@@ -277,8 +292,7 @@ def _m_abs_pol_minimal(tr: _Trial) -> tuple[list[Any], float, int]:
     from ..solvers import rank_poses
     fn = get_solver("abs_pol_minimal")
     sub = tr.obs0.subset(_first_lines(tr.obs0))
-    kw = {"rng": tr.method_rng("abs_pol_minimal")} if _accepts(fn, "rng") else {}
-    res, cond, n = _info_call(fn, tr.scene.lines, sub, **kw)
+    res, cond, n = tr.call(fn, "abs_pol_minimal", tr.scene.lines, sub)
     # rank the minimal candidates over every event of the first window, as the solvers rank
     return rank_poses(tr.scene.lines, tr.obs0, list(res), orth_weight=0.0)[0], cond, n
 
@@ -710,8 +724,10 @@ def measure_runtime(methods: Sequence[str] = RUNTIME_METHODS, lines: Sequence[in
     The setting is the reference test setting (:data:`DEFAULTS`: 20 windows, 1 px, 1 ms) with the
     number of lines (at 15 events per line per window) or of events (at 20 lines) varied. Pose
     methods see the first window, velocity methods every window and the true pose. Each point is
-    the median over ``repeats`` calls on ``repeats`` scenes (after one warm-up call). Missing or
-    failing methods are left out.
+    the median over ``repeats`` calls on ``repeats`` scenes (after one warm-up call). Solvers are
+    timed as a user calls them (defaults, no ``return_info`` diagnostics, the solver's fixed
+    frames); a method's own data preparation (the minimal method's 3-line subset and its ranking
+    over the window's events) is included. Missing or failing methods are left out.
 
     ``median_us`` is process CPU time (``time.process_time``), which on a shared machine is far
     steadier than wall time (a preempted call loses a whole ~10 ms scheduler slice); run with
@@ -740,7 +756,7 @@ def measure_runtime(methods: Sequence[str] = RUNTIME_METHODS, lines: Sequence[in
         for r in range(repeats + 1):
             rng = np.random.default_rng([seed, r, int(val), len(var)])
             scene = reference_scene(rng, **kw)
-            tr = _Trial(scene, scene.obs.window(0), rng)
+            tr = _Trial(scene, scene.obs.window(0), rng, timing=True)
             for m in times:
                 meth = ALL_METHODS[m]
                 try:

@@ -4,12 +4,20 @@ The solver modules and :mod:`._common` keep the checks, the errors and the docum
 arithmetic over events, slices and candidates lives here, written as plain loops and compiled by
 numba (``cache=True``: compiled once per machine, then loaded from ``__pycache__``). Setting the
 environment variable ``NUMBA_DISABLE_JIT=1`` runs the same functions as Python (slow; for
-debugging). Arguments are the raw arrays of the data model:
+debugging), all but the LAPACK binding :func:`eig_real`; each compiled function's pure-Python
+original is its ``.py_func`` (``tests/test_kernels.py`` compares the two). Arguments are the raw
+arrays of the data model:
 
 * ``D, Mo`` (L, 3): line directions and moments (:class:`~eventgeom.Lines3D` ``d``, ``m``);
 * ``sl`` (S,): slice -> line; ``n`` (S, 3): event-plane normals;
 * ``es`` (E,): event -> slice; ``h`` (E, 3): event bearings;
 * ``Rs`` (K, 3, 3), ``ts`` (K, 3): candidate poses (``X_c = R X_w + t``).
+
+Contents: small dense linear algebra (:func:`mm3`, :func:`mv3`, :func:`eigh3`, :func:`svals3`,
+:func:`lu_solve`, :func:`null_vector`, :func:`eig_real`); pose scoring (:func:`pose_scores`,
+:func:`cheirality_rank`, :func:`translations`); the linear method (:func:`conditioning_frame`,
+:func:`abs_lin_solve`); the polynomial solvers' wrappers (:func:`pol_slice_arrays`,
+:func:`pol_candidates`). The eigenvalue-only QR algorithm is :mod:`eventgeom.solvers._eig_small`.
 
 Why compiled: on this project's 2-core machine a numpy call costs 1-3 microseconds whatever its
 size, and the linear pose method needs about 40 of them on a few dozen numbers; the loops below do
