@@ -62,6 +62,9 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"eventgeom demo: {args.scene} scene, seed {args.seed}: {len(scene.lines)} lines, "
           f"{scene.obs.windows.size} windows, {scene.obs.n_events} events, pixel noise "
           f"{args.pixel_noise} px, time noise {args.time_noise * 1e3:g} ms, normals '{args.normal_fit}'")
+    if not solvers.kernels_cached():
+        print("(first run here: compiling the solvers' kernels with numba, about 30 s; cached for next time)",
+              flush=True)
     print("\nPose at t0 (world to camera; R as rotation vector in degrees), from window 0 "
           f"({w0.n_slices} slices, {w0.n_events} events):")
     head = f"{'solver':<20} {'R (rotvec, deg)':<34} {'t (m)':<34} {'R err (deg)':>11} {'t err (%)':>10} {'time':>10}"

@@ -692,3 +692,14 @@ def test_import_does_not_load_numba():
             "eventgeom.solvers.abs_lin(sc.lines, sc.obs.window(0)); "
             "assert 'numba' in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_kernels_cached_after_a_solve():
+    """numba writes its cache beside the sources on the first compilation; the demo's first-run
+    message relies on finding it (and must not import numba to look)."""
+    from eventgeom.simulate import reference_scene
+    from eventgeom.solvers import abs_lin, kernels_cached
+
+    sc = reference_scene(np.random.default_rng(0))
+    abs_lin(sc.lines, sc.obs.window(0))
+    assert kernels_cached() is True

@@ -16,7 +16,7 @@ take all windows and the pose at ``t0 = 0``. Below its minimum a solver raises
 :class:`~eventgeom.DegenerateError`. ``return_info=True`` adds a :class:`SolveInfo`.
 """
 
-from ._common import SolveInfo, pose_cost, rank_poses, refine_pose, translation_lsq
+from ._common import SolveInfo, kernels_cached, pose_cost, rank_poses, refine_pose, translation_lsq
 from .abs_lin import abs_lin
 from .abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch, stack_problems
 from .vel_lin import vel_lin
@@ -24,4 +24,5 @@ from .vel_opt import vel_opt
 
 __all__ = ["abs_lin", "abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult",
            "stack_problems",
-           "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose", "translation_lsq"]
+           "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose", "translation_lsq",
+           "kernels_cached"]

@@ -52,6 +52,16 @@ def _lazy_import(name: str) -> ModuleType:
 #: The compiled inner loops (:mod:`eventgeom.solvers._kernels`), imported on first use.
 _kernels = _lazy_import("eventgeom.solvers._kernels")
 
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache of the solvers' kernels exists (else the first solve compiles
+    them, about 30 s on this project's 2-core machine). Looks for the cache index files beside the
+    sources, without importing numba."""
+    from pathlib import Path
+
+    cache = Path(__file__).resolve().parent / "__pycache__"
+    return cache.is_dir() and any(cache.glob("_kernels.abs_lin_solve-*.nbi"))
+
 #: Default weight of the orthogonality rows beside the per-event distances in the pose cost.
 #: The normals are fitted from the same events, so the distances alone are the maximum-likelihood
 #: cost under pixel noise; weight 1 double counts the events and costs accuracy (measured on the
