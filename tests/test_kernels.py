@@ -703,3 +703,29 @@ def test_kernels_cached_after_a_solve():
     sc = reference_scene(np.random.default_rng(0))
     abs_lin(sc.lines, sc.obs.window(0))
     assert kernels_cached() is True
+
+
+def test_pose_residuals_jacobian_matches_numpy_and_finite_differences():
+    """The compiled residuals of refine_pose equal _common.pose_residuals (1e-15 abs, normalised
+    coordinates), and the analytic Jacobian matches central differences (step 1e-6: truncation
+    ~1e-12, rounding ~1e-10 relative to the largest entry)."""
+    from eventgeom.geometry import so3_exp
+    from eventgeom.simulate import reference_scene
+
+    rng = np.random.default_rng(31)
+    for i in range(8):
+        sc = reference_scene(rng, n_lines=int(rng.integers(6, 20)), n_events=5, pixel_noise=1.0)
+        o, L = sc.obs.window(0), sc.lines
+        R0 = np.ascontiguousarray(sc.pose.R)
+        x = np.concatenate([rng.normal(scale=[0.02, 0.3][i % 2], size=3), sc.pose.t + rng.normal(scale=0.05, size=3)])
+        args = (L.d, L.m, o.slice_line, o.slice_normal, o.event_slice, o.event_bearing, R0)
+        r, J, R = _kernels.pose_residuals_jacobian(*args, x, 0.1)
+        np.testing.assert_allclose(R, so3_exp(x[:3]) @ R0, atol=1e-15)
+        np.testing.assert_allclose(r, _common.pose_residuals(L, o, R, x[3:], 0.1), atol=1e-15)
+        Jn = np.empty_like(J)
+        for k in range(6):
+            dx = np.zeros(6)
+            dx[k] = 1e-6
+            Jn[:, k] = (_kernels.pose_residuals_jacobian(*args, x + dx, 0.1)[0]
+                        - _kernels.pose_residuals_jacobian(*args, x - dx, 0.1)[0]) / 2e-6
+        assert np.abs(J - Jn).max() <= 1e-8 * np.abs(J).max()

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from ..errors import DegenerateError
-from ..geometry import Pose, cross3, so3_exp, so3_left_jacobian_T_apply
+from ..geometry import Pose, cross3, so3_exp
 from ..lines import Lines3D
 from ..observations import Observations
 
@@ -282,52 +282,28 @@ def refine_pose(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: floa
 
     Jacobian of event ``e`` (line ``l = b + t x a``, ``a = R d``, ``b = R m``, ``g = d dist / d l``):
     ``d dist / d phi = -J_l(phi)' (g x b + (g x t) x a)`` and ``d dist / d t = -(g x a)``; of the
-    orthogonality residual ``n . a``: ``J_l(phi)' (a x n)`` and 0.
+    orthogonality residual ``n . a``: ``J_l(phi)' (a x n)`` and 0. Residuals and Jacobian come from
+    one compiled call (:func:`eventgeom.solvers._kernels.pose_residuals_jacobian`); the optimiser is
+    scipy's MINPACK LM.
     """
-    R0 = pose.R
-    sl = obs.slice_line
-    es, h, n = obs.event_slice, obs.event_bearing, obs.slice_normal
-    d_s, m_s = lines.d[sl], lines.m[sl]
-    d_e, m_e = d_s[es], m_s[es]
-    E, S = es.shape[0], sl.shape[0]
+    R0 = np.ascontiguousarray(pose.R)
+    args = (lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice, obs.event_bearing, R0)
     w = float(orth_weight)
-    cache: dict[bytes, tuple[Array, ...]] = {}
+    cache: dict[bytes, tuple[Array, Array]] = {}
 
-    def state(x: Array) -> tuple[Array, ...]:
+    def state(x: Array) -> tuple[Array, Array]:
         key = x.tobytes()
-        if key not in cache:  # fun and jac are evaluated at the same x: compute once
+        if key not in cache:  # fun and jac are evaluated at the same x: one compiled call for both
             cache.clear()
-            R = so3_exp(x[:3]) @ R0
-            t = x[3:]
-            a, b = d_e @ R.T, m_e @ R.T
-            l = b + cross3(t[None, :], a)
-            s2 = l[:, 0] ** 2 + l[:, 1] ** 2
-            s = np.sqrt(s2)
-            hl = np.einsum("ei,ei->e", h, l)
-            a_s = d_s @ R.T
-            cache[key] = (R, t, a, b, l, s2, s, hl, a_s)
+            r, J, _ = _kernels.pose_residuals_jacobian(*args, np.ascontiguousarray(x, dtype=float), w)
+            cache[key] = (r, J)
         return cache[key]
 
     def fun(x: Array) -> Array:
-        _, _, _, _, _, _, s, hl, a_s = state(x)
-        out = np.empty(E + S)
-        out[:E] = hl / s
-        out[E:] = w * np.einsum("si,si->s", n, a_s)
-        return out
+        return state(x)[0]
 
     def jac(x: Array) -> Array:
-        _, t, a, b, l, s2, s, hl, a_s = state(x)
-        g = h / s[:, None]
-        g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
-        phi = np.broadcast_to(x[:3], (E + S, 3))
-        rows = np.empty((E + S, 3))
-        rows[:E] = -(cross3(g, b) + cross3(cross3(g, t[None, :]), a))
-        rows[E:] = w * cross3(a_s, n)
-        J = np.empty((E + S, 6))
-        J[:, :3] = so3_left_jacobian_T_apply(phi, rows)
-        J[:E, 3:] = -cross3(g, a)
-        J[E:, 3:] = 0.0
-        return J
+        return state(x)[1]
 
     x0 = np.concatenate([np.zeros(3), pose.t])
     r0 = fun(x0)

@@ -36,7 +36,7 @@ from numba.extending import get_cython_function_address
 
 __all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3",
            "pose_scores", "cheirality_rank", "translations", "conditioning_frame", "abs_lin_solve",
-           "pol_candidates", "pol_slice_arrays"]
+           "pol_candidates", "pol_slice_arrays", "pose_residuals_jacobian"]
 
 
 def jit(fn: Callable) -> Callable:
@@ -927,3 +927,74 @@ def pol_slice_arrays(D, Mo, sl, n, es, h, pos, with_sv):  # pragma: no cover - c
         sv_d = svals3(d)
         sv_n = svals3(n_with)
     return d, m, nn, G, W, resid, cnt - 2.0, sv_d, sv_n
+
+
+# ---------------------------------------------------------------------------- pose refinement
+@jit
+def _so3_coeffs(phi):  # pragma: no cover - compiled
+    """``sin(th)/th, (1 - cos th)/th^2, (th - sin th)/th^3`` (Taylor series below th^2 = 1e-2,
+    as :func:`eventgeom.geometry.so3_coeffs`)."""
+    x = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    if x < 1e-2:
+        a = 1.0 - x / 6.0 * (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0)))
+        b = 0.5 * (1.0 - x / 12.0 * (1.0 - x / 30.0 * (1.0 - x / 56.0 * (1.0 - x / 90.0))))
+        g = (1.0 - x / 20.0 * (1.0 - x / 42.0 * (1.0 - x / 72.0 * (1.0 - x / 110.0)))) / 6.0
+        return a, b, g
+    th = np.sqrt(x)
+    s = np.sin(th)
+    return s / th, (1.0 - np.cos(th)) / x, (th - s) / (x * th)
+
+
+@jit
+def pose_residuals_jacobian(D, Mo, sl, n, es, h, R0, x, w):  # pragma: no cover - compiled
+    """Residuals ``[dist_e (E), w n_s . R d_s (S)]`` of the pose cost at ``R = exp([phi]x) R0``,
+    ``t`` (``x = (phi, t)``), and their Jacobian (E + S, 6) in ``x`` (see
+    :func:`eventgeom.solvers._common.refine_pose` for the formulas)."""
+    S, E = sl.shape[0], es.shape[0]
+    phi = x[:3]
+    t = x[3:]
+    ca, cb, cg = _so3_coeffs(phi)
+    K = np.zeros((3, 3))
+    K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -phi[2], phi[1], phi[2], -phi[0], -phi[1], phi[0]
+    KK = mm3(K, K)
+    Rx = np.eye(3) + ca * K + cb * KK
+    R = mm3(Rx, R0)
+    JlT = np.eye(3) - cb * K + cg * KK  # J_l(phi)'
+    a = np.empty((S, 3))
+    b = np.empty((S, 3))
+    for s in range(S):
+        a[s] = mv3(R, D[sl[s]])
+        b[s] = mv3(R, Mo[sl[s]])
+    r = np.empty(E + S)
+    J = np.zeros((E + S, 6))
+    rot = np.empty(3)
+    for e in range(E):
+        s = es[e]
+        a0, a1, a2 = a[s, 0], a[s, 1], a[s, 2]
+        l0 = b[s, 0] + (t[1] * a2 - t[2] * a1)
+        l1 = b[s, 1] + (t[2] * a0 - t[0] * a2)
+        l2 = b[s, 2] + (t[0] * a1 - t[1] * a0)
+        s2 = l0 * l0 + l1 * l1
+        sq = np.sqrt(s2)
+        hl = h[e, 0] * l0 + h[e, 1] * l1 + h[e, 2] * l2
+        r[e] = hl / sq
+        f = hl / (s2 * sq)
+        g0, g1, g2 = h[e, 0] / sq - f * l0, h[e, 1] / sq - f * l1, h[e, 2] / sq
+        # d dist / d t = -(g x a); d dist / d phi = -J_l' (g x b + (g x t) x a)
+        gt0, gt1, gt2 = g1 * t[2] - g2 * t[1], g2 * t[0] - g0 * t[2], g0 * t[1] - g1 * t[0]
+        rot[0] = -((g1 * b[s, 2] - g2 * b[s, 1]) + (gt1 * a2 - gt2 * a1))
+        rot[1] = -((g2 * b[s, 0] - g0 * b[s, 2]) + (gt2 * a0 - gt0 * a2))
+        rot[2] = -((g0 * b[s, 1] - g1 * b[s, 0]) + (gt0 * a1 - gt1 * a0))
+        for i in range(3):
+            J[e, i] = JlT[i, 0] * rot[0] + JlT[i, 1] * rot[1] + JlT[i, 2] * rot[2]
+        J[e, 3] = -(g1 * a2 - g2 * a1)
+        J[e, 4] = -(g2 * a0 - g0 * a2)
+        J[e, 5] = -(g0 * a1 - g1 * a0)
+    for s in range(S):
+        r[E + s] = w * (n[s, 0] * a[s, 0] + n[s, 1] * a[s, 1] + n[s, 2] * a[s, 2])
+        rot[0] = w * (a[s, 1] * n[s, 2] - a[s, 2] * n[s, 1])  # w (a x n)
+        rot[1] = w * (a[s, 2] * n[s, 0] - a[s, 0] * n[s, 2])
+        rot[2] = w * (a[s, 0] * n[s, 1] - a[s, 1] * n[s, 0])
+        for i in range(3):
+            J[E + s, i] = JlT[i, 0] * rot[0] + JlT[i, 1] * rot[1] + JlT[i, 2] * rot[2]
+    return r, J, R
