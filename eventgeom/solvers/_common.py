@@ -56,7 +56,8 @@ _kernels = _lazy_import("eventgeom.solvers._kernels")
 def kernels_cached() -> bool:
     """Whether numba's on-disk cache of the solvers' kernels exists (else the first solve compiles
     them, about 30 s on this project's 2-core machine). Looks for the cache index files beside the
-    sources, without importing numba."""
+    sources (numba's first choice; an install whose package folder is read-only caches in the user
+    cache folder instead, which this does not see), without importing numba."""
     from pathlib import Path
 
     cache = Path(__file__).resolve().parent / "__pycache__"
