@@ -729,3 +729,43 @@ def test_pose_residuals_jacobian_matches_numpy_and_finite_differences():
             Jn[:, k] = (_kernels.pose_residuals_jacobian(*args, x + dx, 0.1)[0]
                         - _kernels.pose_residuals_jacobian(*args, x - dx, 0.1)[0]) / 2e-6
         assert np.abs(J - Jn).max() <= 1e-8 * np.abs(J).max()
+
+
+@pytest.mark.parametrize("geometric", [True, False])
+def test_velocity_residuals_jacobian_matches_numpy_and_finite_differences(geometric):
+    """vel_opt's compiled residuals equal an independent NumPy evaluation of the constant-velocity
+    model (Q = exp([omega tau]x) by scipy's Rotation; to rounding of the terms), and the Jacobian matches
+    central differences (step 1e-6; ~1e-9 relative to the largest entry)."""
+    from scipy.spatial.transform import Rotation
+
+    from eventgeom.simulate import reference_scene
+
+    rng = np.random.default_rng(41)
+    for _ in range(4):
+        sc = reference_scene(rng, n_lines=8, n_samples=6, n_events=4, max_time=0.05, pixel_noise=1.0)
+        o, L, pose = sc.obs, sc.lines, sc.pose
+        a0 = L.d[o.slice_line] @ pose.R.T
+        m0 = L.m[o.slice_line] @ pose.R.T + np.cross(pose.t, a0)
+        x = np.concatenate([sc.velocity.omega * 3 + rng.normal(scale=0.1, size=3), sc.velocity.v])
+        args = (a0, m0, o.event_slice, o.event_bearing, o.event_time)
+        r, J = _kernels.velocity_residuals_jacobian(*args, x, geometric)
+        tau = o.event_time
+        Q = Rotation.from_rotvec(x[:3][None] * tau[:, None]).as_matrix()
+        Qa = np.einsum("eij,ej->ei", Q, a0[o.event_slice])
+        Qm = np.einsum("eij,ej->ei", Q, m0[o.event_slice])
+        l = Qm + tau[:, None] * np.cross(x[3:], Qa)
+        ref = np.sum(o.event_bearing * l, axis=1)
+        if geometric:
+            ref = ref / np.hypot(l[:, 0], l[:, 1])
+        # h . l cancels (|h . l| << |h| |l|): compare to rounding of the terms, ~10 eps |h| |l|
+        scale = np.abs(o.event_bearing).sum(1) * np.abs(l).max(1)
+        if geometric:
+            scale = scale / np.hypot(l[:, 0], l[:, 1])
+        assert np.all(np.abs(r - ref) <= 1e-14 * scale)
+        Jn = np.empty_like(J)
+        for k in range(6):
+            dx = np.zeros(6)
+            dx[k] = 1e-6
+            Jn[:, k] = (_kernels.velocity_residuals_jacobian(*args, x + dx, geometric)[0]
+                        - _kernels.velocity_residuals_jacobian(*args, x - dx, geometric)[0]) / 2e-6
+        assert np.abs(J - Jn).max() <= 1e-8 * np.abs(J).max()

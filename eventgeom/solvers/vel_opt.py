@@ -5,7 +5,9 @@ Residual of event ``e`` at time ``tau``: its distance to the line's image at ``t
 ``a0 = R0 d``, ``m_c0 = R0 m + [t0]x R0 d`` (exact constant-velocity model, no linearisation).
 Minimised with :func:`scipy.optimize.least_squares` (Levenberg-Marquardt) and the analytic
 Jacobian ``dl/domega = -([Q m_c0]x + tau [v]x [Q a0]x) J_l(omega tau) tau``,
-``dl/dv = -tau [Q a0]x``; initialised from :func:`~eventgeom.solvers.vel_lin`.
+``dl/dv = -tau [Q a0]x``, both from one compiled call per evaluation
+(:func:`eventgeom.solvers._kernels.velocity_residuals_jacobian`); initialised from
+:func:`~eventgeom.solvers.vel_lin`.
 
 Minimal data
 ------------
@@ -23,10 +25,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import DegenerateError
-from ..geometry import Pose, Velocity, cross3, so3_coeffs, so3_left_jacobian_T_apply, so3_rotate
+from ..geometry import Pose, Velocity
 from ..lines import Lines3D
 from ..observations import Observations
-from ._common import SolveInfo
+from ._common import SolveInfo, _kernels  # compiled, imported on first use
 from .vel_lin import check_velocity_problem, vel_lin
 
 __all__ = ["vel_opt"]
@@ -74,44 +76,24 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
     m = lines.m[obs.slice_line]
     a0 = d @ pose.R.T
     m0 = m @ pose.R.T + np.cross(pose.t, a0)
-    es, h, tau = obs.event_slice, obs.event_bearing, obs.event_time
-    a0e, m0e = a0[es], m0[es]
-    E = es.shape[0]
 
-    cache: dict[bytes, tuple[np.ndarray, ...]] = {}
+    args = (np.ascontiguousarray(a0), np.ascontiguousarray(m0), obs.event_slice, obs.event_bearing,
+            obs.event_time)
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
-    def lines_at(x: np.ndarray) -> tuple[np.ndarray, ...]:
+    def state(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = x.tobytes()
-        if key not in cache:  # fun and jac are evaluated at the same x: compute once
+        if key not in cache:  # fun and jac are evaluated at the same x: one compiled call for both
             cache.clear()
-            phi = x[:3][None, :] * tau[:, None]
-            c = so3_coeffs(phi)
-            Qa, Qm = so3_rotate(phi, a0e, c), so3_rotate(phi, m0e, c)
-            l = Qm + tau[:, None] * cross3(x[3:][None, :], Qa)
-            s2 = l[:, 0] ** 2 + l[:, 1] ** 2
-            s = np.sqrt(s2)
-            hl = np.einsum("ei,ei->e", h, l)
-            cache[key] = (l, Qa, Qm, phi, s2, s, hl, c)
+            cache[key] = _kernels.velocity_residuals_jacobian(*args, np.ascontiguousarray(x, dtype=float),
+                                                              geometric)
         return cache[key]
 
     def fun(x: np.ndarray) -> np.ndarray:
-        _, _, _, _, _, s, hl, _ = lines_at(x)
-        return hl / s if geometric else hl
+        return state(x)[0]
 
     def jac(x: np.ndarray) -> np.ndarray:
-        l, Qa, Qm, phi, s2, s, hl, c = lines_at(x)
-        if geometric:  # g = d r / d l
-            g = h / s[:, None]
-            g[:, :2] -= (hl / (s2 * s))[:, None] * l[:, :2]
-        else:
-            g = h
-        # g' dl/domega = -g' ([Qm]x + tau [v]x [Qa]x) Jl tau
-        #   g' [Qm]x u = (g x Qm) . u ;  g' [v]x [Qa]x u = ((g x v) x Qa) . u
-        row = cross3(g, Qm) + tau[:, None] * cross3(cross3(g, x[3:][None, :]), Qa)
-        J = np.empty((E, 6))
-        J[:, :3] = -tau[:, None] * so3_left_jacobian_T_apply(phi, row, c)
-        J[:, 3:] = -tau[:, None] * cross3(g, Qa)
-        return J
+        return state(x)[1]
 
     x0 = np.concatenate([init.omega, init.v])
     r0 = fun(x0)
