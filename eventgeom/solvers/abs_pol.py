@@ -78,7 +78,9 @@ candidates, frames and batch instances):
 6. **Ranking** by the full pose cost of :mod:`eventgeom.solvers._common`
    (``sum_e dist_e^2 + w^2 sum_s (n_s . R d_s)^2``), never by ground truth.
 7. Optional ``refine=True``: Levenberg-Marquardt polish (:func:`~._common.refine_pose`) of the
-   best three candidates, then re-ranked.
+   best three candidates -- skipping those whose cost is more than :data:`REFINE_COST_RATIO` = 100
+   times the lowest of the three (they start far from any better minimum; on 400 random problems
+   with 4-20 lines the best pose is the same as when refining all three) -- then re-ranked.
 
 Batched entry points :func:`abs_pol_batch` and :func:`abs_pol_minimal_batch` solve many slice
 subsets of one ``(lines, obs)`` at once (a RANSAC's minimal samples, or many independent instances
@@ -129,6 +131,10 @@ POLISH_STEPS_MINIMAL = 2
 CHI2_REDO = 1000.0
 #: Floor of the event-noise variance estimate (normalised coordinates^2): ~1e-7 px at f = 800.
 SIGMA2_FLOOR = 1e-20
+#: ``refine=True`` polishes the best three candidates except those whose cost exceeds this many
+#: times the lowest of them (plus 1e-12 per event, ~1e-3 px: ties of exact poses are all polished):
+#: they start far from any better minimum.
+REFINE_COST_RATIO = 100.0
 #: Two candidate rotations closer than this (Frobenius) are one.
 DEDUP_TOL = 1e-6
 
@@ -337,8 +343,12 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
     unchecked = Pose._unchecked
     poses = [unchecked(Rs[i], ts[i]) for i in range(k)]
     if refine:
+        # the best three, but not candidates whose cost is hopeless beside the best one's: LM from
+        # a wrong pose spends its whole budget (30 evaluations) and never wins (REFINE_COST_RATIO)
         top = min(3, k)
-        allp = [refine_pose(lines, obs, p, w) for p in poses[:top]] + poses[top:]
+        limit = REFINE_COST_RATIO * float(np.min(costs[:top])) + 1e-12 * obs.n_events
+        allp = [refine_pose(lines, obs, p, w) if (i == 0 or costs[i] <= limit) else p
+                for i, p in enumerate(poses[:top])] + poses[top:]
         aR, at = np.stack([p.R for p in allp]), np.stack([p.t for p in allp])
         allc = pose_costs(lines, obs, aR, at, w)
         order = rank_order(lines, obs, aR, at, allc)  # indices into allp (= conds)
