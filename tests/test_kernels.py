@@ -706,9 +706,10 @@ def test_kernels_cached_after_a_solve():
 
 
 def test_pose_residuals_jacobian_matches_numpy_and_finite_differences():
-    """The compiled residuals of refine_pose equal _common.pose_residuals (1e-15 abs, normalised
-    coordinates), and the analytic Jacobian matches central differences (step 1e-6: truncation
-    ~1e-12, rounding ~1e-10 relative to the largest entry)."""
+    """The compiled residuals of refine_pose (also behind _common.pose_residuals) equal an
+    independent NumPy evaluation (1e-15 abs, normalised coordinates), and the analytic Jacobian
+    matches central differences (step 1e-6: truncation ~1e-12, rounding ~1e-10 relative to the
+    largest entry); pose_condition's Jacobian is the same one at phi = 0."""
     from eventgeom.geometry import so3_exp
     from eventgeom.simulate import reference_scene
 
@@ -721,7 +722,12 @@ def test_pose_residuals_jacobian_matches_numpy_and_finite_differences():
         args = (L.d, L.m, o.slice_line, o.slice_normal, o.event_slice, o.event_bearing, R0)
         r, J, R = _kernels.pose_residuals_jacobian(*args, x, 0.1)
         np.testing.assert_allclose(R, so3_exp(x[:3]) @ R0, atol=1e-15)
-        np.testing.assert_allclose(r, _common.pose_residuals(L, o, R, x[3:], 0.1), atol=1e-15)
+        a = L.d[o.slice_line] @ R.T
+        lines_c = (L.m[o.slice_line] @ R.T + np.cross(x[3:], a))[o.event_slice]
+        dist = np.sum(o.event_bearing * lines_c, axis=1) / np.hypot(lines_c[:, 0], lines_c[:, 1])
+        ref = np.concatenate([dist, 0.1 * np.sum(o.slice_normal * a, axis=1)])
+        np.testing.assert_allclose(r, ref, atol=1e-15)
+        np.testing.assert_allclose(_common.pose_residuals(L, o, R, x[3:], 0.1), ref, atol=1e-15)
         Jn = np.empty_like(J)
         for k in range(6):
             dx = np.zeros(6)

@@ -29,10 +29,11 @@ from ..lines import Lines3D
 from ..observations import Observations
 
 __all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", "pose_cost", "pose_costs",
-           "pose_residuals", "pose_condition", "front_fractions", "cheirality_order", "rank_order", "MIN_FRONT",
+           "pose_residuals", "pose_condition", "front_fractions", "cheirality_order", "pose_scores", "MIN_FRONT",
            "refine_pose", "rank_poses", "ORTH_WEIGHT"]
 
 Array = NDArray[np.float64]
+
 
 def _lazy_import(name: str) -> ModuleType:
     """Import ``name`` on first attribute access (``importlib.util.LazyLoader``): the compiled
@@ -174,11 +175,18 @@ def translations_lsq(lines: Lines3D, obs: Observations, Rs: Any) -> Array:
                                  _poses_array(Rs, (3, 3), "Rs"))
 
 
-def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight: float = ORTH_WEIGHT) -> Array:
-    """Batched pose cost of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) -> (K,) (NaN -> inf)."""
+def pose_scores(lines: Lines3D, obs: Observations, Rs: Any, ts: Any,
+                orth_weight: float = ORTH_WEIGHT) -> tuple[Array, Array]:
+    """Pose cost (K,) and front fraction (K,) of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) in one
+    compiled pass (:func:`pose_costs`, :func:`front_fractions`)."""
     Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
     return _kernels.pose_scores(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
-                                obs.event_bearing, Rs, ts, float(orth_weight) ** 2)[0]
+                                obs.event_bearing, Rs, ts, float(orth_weight) ** 2)
+
+
+def pose_costs(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, orth_weight: float = ORTH_WEIGHT) -> Array:
+    """Batched pose cost of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) -> (K,) (NaN -> inf)."""
+    return pose_scores(lines, obs, Rs, ts, orth_weight)[0]
 
 
 def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Array:
@@ -196,9 +204,7 @@ def front_fractions(lines: Lines3D, obs: Observations, Rs: Any, ts: Any) -> Arra
     -------
     ndarray, shape (K,)
     """
-    Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
-    return _kernels.pose_scores(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
-                                obs.event_bearing, Rs, ts, 0.0)[1]
+    return pose_scores(lines, obs, Rs, ts, 0.0)[1]
 
 
 #: Candidates with at least this fraction of events in front of the camera rank first.
@@ -213,22 +219,23 @@ def cheirality_order(costs: Any, front: Any) -> NDArray[np.int64]:
     return np.lexsort((costs, front < MIN_FRONT))
 
 
-def rank_order(lines: Lines3D, obs: Observations, Rs: Any, ts: Any, costs: Any) -> NDArray[np.int64]:
-    """:func:`cheirality_order` of candidates ``Rs`` (K, 3, 3), ``ts`` (K, 3) with their ``costs``
-    (K,), the front fractions computed on the way (one compiled call)."""
-    Rs, ts = _poses_array(Rs, (3, 3), "Rs"), _poses_array(ts, (3,), "ts")
-    return _kernels.cheirality_rank(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
-                                    obs.event_bearing, Rs, ts, np.ascontiguousarray(costs, dtype=float), MIN_FRONT)
-
-
 def pose_residuals(lines: Lines3D, obs: Observations, R: Array, t: Array,
                    orth_weight: float = ORTH_WEIGHT) -> Array:
     """Residual vector ``[dist_e (E), w n_s . R d_s (S)]`` of the pose cost."""
-    a, b = _event_geometry(lines, obs, R)
-    l = (b + cross3(t[None, :], a))[obs.event_slice]
-    dist = np.einsum("ei,ei->e", obs.event_bearing, l) / np.hypot(l[:, 0], l[:, 1])
-    orth = np.einsum("si,si->s", obs.slice_normal, a)
-    return np.concatenate([dist, orth_weight * orth])
+    return _residuals_jacobian(lines, obs, R, t, orth_weight)[0]
+
+
+def _residuals_jacobian(lines: Lines3D, obs: Observations, R0: Array, x: Array,
+                        orth_weight: float) -> tuple[Array, Array]:
+    """Residuals and their Jacobian in ``(phi, t)`` at ``R = exp([phi]x) R0`` (``x`` of length 6),
+    or at ``(R0, t)`` itself when ``x`` is a translation (length 3): one compiled call."""
+    x = np.asarray(x, dtype=float)
+    if x.shape == (3,):
+        x = np.concatenate([np.zeros(3), x])
+    r, J, _ = _kernels.pose_residuals_jacobian(lines.d, lines.m, obs.slice_line, obs.slice_normal,
+                                               obs.event_slice, obs.event_bearing,
+                                               np.ascontiguousarray(R0, dtype=float), x, float(orth_weight))
+    return r, J
 
 
 def pose_cost(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: float = ORTH_WEIGHT) -> float:
@@ -244,8 +251,8 @@ def rank_poses(lines: Lines3D, obs: Observations, poses: list[Pose],
         return [], np.zeros(0)
     Rs = np.stack([p.R for p in poses])
     ts = np.stack([p.t for p in poses])
-    costs = pose_costs(lines, obs, Rs, ts, orth_weight)
-    order = rank_order(lines, obs, Rs, ts, costs)
+    costs, front = pose_scores(lines, obs, Rs, ts, orth_weight)
+    order = cheirality_order(costs, front)
     return [poses[i] for i in order], costs[order]
 
 
@@ -257,19 +264,9 @@ def pose_condition(lines: Lines3D, obs: Observations, pose: Pose) -> float:
     large value means some pose direction is barely constrained (parallel or concurrent lines,
     lines coplanar with the camera centre): distrust the result. ``inf`` when singular.
     """
-    sl, es, h = obs.slice_line, obs.event_slice, obs.event_bearing
-    a = lines.d[sl][es] @ pose.R.T
-    b = lines.m[sl][es] @ pose.R.T
-    l = b + cross3(pose.t[None, :], a)
-    s2 = l[:, 0] ** 2 + l[:, 1] ** 2
-    s = np.sqrt(s2)
-    g = h / s[:, None]
-    g[:, :2] -= (np.einsum("ei,ei->e", h, l) / (s2 * s))[:, None] * l[:, :2]
-    pts = pose.transform(lines.closest_points()[np.unique(sl)])
-    depth = max(float(np.linalg.norm(pts.mean(axis=0))), 1e-12)
-    J = np.empty((es.shape[0], 6))
-    J[:, :3] = -(cross3(g, b) + cross3(cross3(g, pose.t[None, :]), a))
-    J[:, 3:] = -cross3(g, a) * depth
+    J = _residuals_jacobian(lines, obs, pose.R, pose.t, 0.0)[1][: obs.n_events]
+    pts = pose.transform(lines.closest_points()[obs.lines_used])
+    J[:, 3:] *= max(float(np.linalg.norm(pts.mean(axis=0))), 1e-12)
     sv = np.linalg.svd(J, compute_uv=False)
     return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
 
@@ -287,17 +284,14 @@ def refine_pose(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: floa
     one compiled call (:func:`eventgeom.solvers._kernels.pose_residuals_jacobian`); the optimiser is
     scipy's MINPACK LM.
     """
-    R0 = np.ascontiguousarray(pose.R)
-    args = (lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice, obs.event_bearing, R0)
-    w = float(orth_weight)
+    R0 = pose.R
     cache: dict[bytes, tuple[Array, Array]] = {}
 
     def state(x: Array) -> tuple[Array, Array]:
         key = x.tobytes()
         if key not in cache:  # fun and jac are evaluated at the same x: one compiled call for both
             cache.clear()
-            r, J, _ = _kernels.pose_residuals_jacobian(*args, np.ascontiguousarray(x, dtype=float), w)
-            cache[key] = (r, J)
+            cache[key] = _residuals_jacobian(lines, obs, R0, x, orth_weight)
         return cache[key]
 
     def fun(x: Array) -> Array:

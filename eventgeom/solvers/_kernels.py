@@ -15,7 +15,7 @@ arrays of the data model:
 
 Contents: small dense linear algebra (:func:`mm3`, :func:`mv3`, :func:`eigh3`, :func:`svals3`,
 :func:`lu_solve`, :func:`null_vector`, :func:`eig_real`); pose scoring (:func:`pose_scores`,
-:func:`cheirality_rank`, :func:`translations`); the linear method (:func:`conditioning_frame`,
+:func:`translations`); the linear method (:func:`conditioning_frame`,
 :func:`abs_lin_solve`); the polynomial solvers' wrappers (:func:`pol_slice_arrays`,
 :func:`pol_candidates`). The eigenvalue-only QR algorithm is :mod:`eventgeom.solvers._eig_small`.
 
@@ -35,7 +35,7 @@ from numba import njit, types
 from numba.extending import get_cython_function_address
 
 __all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3",
-           "pose_scores", "cheirality_rank", "translations", "conditioning_frame", "abs_lin_solve",
+           "pose_scores", "translations", "conditioning_frame", "abs_lin_solve",
            "pol_candidates", "pol_slice_arrays", "pose_residuals_jacobian",
            "velocity_residuals_jacobian"]
 
@@ -361,23 +361,6 @@ def pose_scores(D, Mo, sl, n, es, h, Rs, ts, w2):  # pragma: no cover - compiled
         costs[k] = c if np.isfinite(c) else np.inf
         front[k] = n_front / E if E else np.nan
     return costs, front
-
-
-@jit
-def cheirality_rank(D, Mo, sl, n, es, h, Rs, ts, costs, min_front):  # pragma: no cover - compiled
-    """Order (K,) of candidates: front fraction ``>= min_front`` first, then by cost, then index
-    (``numpy.lexsort((costs, front < min_front))``, with the fractions of :func:`pose_scores`)."""
-    front = pose_scores(D, Mo, sl, n, es, h, Rs, ts, 0.0)[1]
-    K = costs.shape[0]
-    order = np.argsort(costs, kind="mergesort")  # stable: ties keep the index order
-    out = np.empty(K, dtype=np.int64)
-    pos = 0
-    for flag in (True, False):  # the candidates in front first, each group by cost
-        for k in order:
-            if (front[k] >= min_front) == flag:
-                out[pos] = k
-                pos += 1
-    return out
 
 
 @jit

@@ -106,8 +106,9 @@ from ._common import (
     SolveInfo,
     _kernels,  # compiled, imported on first use
     check_problem,
-    pose_costs,
-    rank_order,
+    cheirality_order,
+    front_fractions,
+    pose_scores,
     refine_pose,
 )
 
@@ -337,7 +338,7 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         raise DegenerateError(f"{solver}: no real solution (degenerate input?)")
     Rs, ts, costs, conds = res.R[0, :k], res.t[0, :k], res.cost[0, :k], res.cond[0, :k]
     # cheirality first (events in front of the camera), then the cost (candidates arrive by cost)
-    order = rank_order(lines, obs, Rs, ts, costs)
+    order = cheirality_order(costs, front_fractions(lines, obs, Rs, ts))
     Rs, ts, costs, conds = Rs[order], ts[order], costs[order], conds[order]
     # orthonormal by construction; each pose views its own rows of these fresh arrays
     unchecked = Pose._unchecked
@@ -350,8 +351,8 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         allp = [refine_pose(lines, obs, p, w) if (i == 0 or costs[i] <= limit) else p
                 for i, p in enumerate(poses[:top])] + poses[top:]
         aR, at = np.stack([p.R for p in allp]), np.stack([p.t for p in allp])
-        allc = pose_costs(lines, obs, aR, at, w)
-        order = rank_order(lines, obs, aR, at, allc)  # indices into allp (= conds)
+        allc, front = pose_scores(lines, obs, aR, at, w)
+        order = cheirality_order(allc, front)  # indices into allp (= conds)
         kept: list[int] = []
         for i in order:  # at most 3 + k poses: drop refinements that converged to the same pose
             if all(np.linalg.norm(allp[i].R - allp[j].R) > DEDUP_TOL
