@@ -17,7 +17,8 @@ Contents: small dense linear algebra (:func:`mm3`, :func:`mv3`, :func:`eigh3`, :
 :func:`lu_solve`, :func:`null_vector`, :func:`eig_real`); pose scoring (:func:`pose_scores`,
 :func:`translations`); the linear method (:func:`conditioning_frame`,
 :func:`abs_lin_solve`); the polynomial solvers' wrappers (:func:`pol_slice_arrays`,
-:func:`pol_candidates`). The eigenvalue-only QR algorithm is :mod:`eventgeom.solvers._eig_small`.
+:func:`pol_candidates`); the refinements' residuals and Jacobians (:func:`pose_residuals_jacobian`,
+:func:`velocity_residuals_jacobian`). The eigenvalue-only QR algorithm is :mod:`eventgeom.solvers._eig_small`.
 
 Why compiled: on this project's 2-core machine a numpy call costs 1-3 microseconds whatever its
 size, and the linear pose method needs about 40 of them on a few dozen numbers; the loops below do
