@@ -27,12 +27,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._checks import as_array
-from .camera import PinholeCamera
-from .eventplanes import fit_normals
-from .geometry import Pose, Velocity, rot_zyx, so3_exp
-from .lines import Lines3D
-from .observations import Observations
+from .._checks import as_array
+from ..camera import PinholeCamera
+from ..eventplanes import fit_normals
+from ..geometry import Pose, Velocity, rot_zyx, so3_exp
+from ..lines import Lines3D
+from ..observations import Observations
 
 __all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene"]
 

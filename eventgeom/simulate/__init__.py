@@ -1,0 +1,13 @@
+"""Synthetic data with ground truth.
+
+* :mod:`._reference` — the reference generator, faithfully (:func:`reference_scene`), an
+  asynchronous per-event generator (:func:`async_scene`) and :func:`scene_from_segments`;
+* :mod:`._planar` — planar line maps (a wall, a poster) in a world frame of their own
+  (:func:`planar_scene`).
+"""
+
+from ._planar import planar_scene, planar_segments
+from ._reference import Scene, async_scene, reference_camera, reference_scene, scene_from_segments
+
+__all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene",
+           "planar_scene", "planar_segments"]
