@@ -1,8 +1,11 @@
 """Readers and writers of dataset files, and continuous-time ground truth.
 
+* :mod:`eventgeom.io.events` — :class:`EventArray`, the raw event container.
 * :mod:`eventgeom.io.ecd` — Event-Camera Dataset text formats: :func:`read_events` /
   :func:`write_events` (``t x y p``), :func:`read_calib`, :func:`read_image_index`,
-  :func:`read_frame`, and :func:`load_ecd` for a whole sequence folder.
+  :func:`read_frame`.
+* :mod:`eventgeom.io.recording` — :func:`load_ecd`: a whole sequence folder as an
+  :class:`EcdRecording`.
 * :mod:`eventgeom.io.tum` — TUM trajectories (camera-to-world, ``t tx ty tz qx qy qz qw``):
   :func:`read_tum`, :func:`write_tum`, :func:`write_tum_poses` (from this package's
   world-to-camera :class:`~eventgeom.Pose`).
@@ -15,17 +18,16 @@ Every malformed file raises :class:`FormatError` (a :class:`ValueError`) naming 
 (frames) are imported inside the functions that need them.
 """
 
+from ._text import FormatError
 from .ecd import (
-    EcdRecording,
-    EventArray,
-    FormatError,
-    load_ecd,
     read_calib,
     read_events,
     read_frame,
     read_image_index,
     write_events,
 )
+from .events import EventArray
+from .recording import EcdRecording, load_ecd
 from .trajectory import DEFAULT_SMOOTHING, Trajectory
 from .tum import poses_to_tum, read_tum, write_tum, write_tum_poses
 

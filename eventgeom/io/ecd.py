@@ -30,151 +30,35 @@ line number of the first offending line. An empty file (0 bytes, or only a byte-
 zero events.
 """
 
+
 from __future__ import annotations
 
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..camera import PinholeCamera
-
-if TYPE_CHECKING:
-    from .trajectory import Trajectory
+from ._text import BOM as _BOM
+from ._text import FLOAT_RE, FormatError, parse_float
+from ._text import LINE_SPLIT_RE as _LINE_SPLIT_RE
+from ._text import text_lines as _text_lines
+from .events import EventArray
 
 __all__ = ["FormatError", "EventArray", "read_events", "write_events", "read_calib",
-           "read_image_index", "read_frame", "EcdRecording", "load_ecd"]
+           "read_image_index", "read_frame"]
 
-_BOM = b"\xef\xbb\xbf"
 _INT32_MAX = 2**31 - 1
-#: A finite decimal number (ASCII only), the grammar shared by every reader of this package.
-FLOAT_RE = re.compile(rb"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _INT_RE = re.compile(rb"-?[0-9]+")
-_LINE_SPLIT_RE = re.compile(rb"\r\n|\r|\n")
 #: Bytes per block of the streaming C reader (time-range reads).
 _BLOCK_BYTES = 1 << 22
 #: Events formatted at a time by :func:`write_events`.
 _WRITE_CHUNK = 1 << 21
 
 
-class FormatError(ValueError):
-    """A text file that does not follow its documented format.
-
-    Attributes
-    ----------
-    path : pathlib.Path
-        The file.
-    line : int or None
-        1-based line number of the first offending line (``None`` when it is the whole file).
-    reason : str
-        What is wrong.
-    """
-
-    def __init__(self, path: str | Path, line: int | None, reason: str) -> None:
-        self.path = Path(path)
-        self.line = line
-        self.reason = reason
-        where = f"{self.path}" if line is None else f"{self.path}, line {line}"
-        super().__init__(f"{where}: {reason}")
-
-    def __reduce__(self) -> tuple[Any, ...]:  # picklable across processes (joblib, dask)
-        return (type(self), (self.path, self.line, self.reason))
-
-
-# ---------------------------------------------------------------------------------- EventArray
-@dataclass(frozen=True)
-class EventArray:
-    """Events as a struct of arrays, in sensor pixel coordinates.
-
-    Attributes
-    ----------
-    t : ndarray of float64, shape (N,)
-        Timestamps in seconds (the recording's clock), sorted for anything read from a file.
-    x : ndarray of int32, shape (N,)
-        Pixel column, 0 at the left (distorted sensor coordinates).
-    y : ndarray of int32, shape (N,)
-        Pixel row, 0 at the top.
-    p : ndarray of int8, shape (N,)
-        Polarity: 1 = log intensity increased, 0 = decreased.
-
-    Notes
-    -----
-    ``int32`` rather than ``int16`` for ``x`` and ``y`` so that linear pixel indices
-    ``y * width + x`` do not overflow.
-    """
-
-    t: NDArray[np.float64]
-    x: NDArray[np.int32]
-    y: NDArray[np.int32]
-    p: NDArray[np.int8]
-
-    def __post_init__(self) -> None:
-        t = np.asarray(self.t, dtype=np.float64)
-        if t.ndim != 1:
-            raise ValueError(f"t must have shape (N,), found {t.shape}")
-        n = t.shape[0]
-        for name, dtype in (("x", np.int32), ("y", np.int32), ("p", np.int8)):
-            a = np.asarray(getattr(self, name))
-            if a.shape != (n,):
-                raise ValueError(f"{name} must have shape ({n},) like t, found {a.shape}")
-            if a.size and not np.issubdtype(a.dtype, np.integer):
-                af = np.asarray(a, dtype=float)
-                if not np.all(np.isfinite(af)) or np.any(af != np.round(af)):
-                    raise ValueError(f"{name} must hold integers, found dtype {a.dtype}")
-            info = np.iinfo(dtype)
-            if a.size and (a.min() < info.min or a.max() > info.max):
-                raise ValueError(f"{name} out of the range of {np.dtype(dtype).name}: "
-                                 f"[{a.min()}, {a.max()}]")
-            object.__setattr__(self, name, a.astype(dtype, copy=False))
-        object.__setattr__(self, "t", t)
-
-    @classmethod
-    def empty(cls) -> EventArray:
-        """Zero events (what :func:`read_events` returns for an empty file)."""
-        return cls(np.zeros(0), np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.int8))
-
-    def __len__(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def xy(self) -> NDArray[np.float64]:
-        """Pixel coordinates ``(x, y)`` as floats, shape (N, 2) (distorted sensor pixels)."""
-        return np.stack([self.x, self.y], axis=1).astype(np.float64)
-
-    def select(self, mask: Any) -> EventArray:
-        """The events picked by a boolean mask (N,) or an integer index array, in that order."""
-        m = np.asarray(mask)
-        if m.dtype == bool and m.shape != (len(self),):
-            raise ValueError(f"mask must have shape ({len(self)},), found {m.shape}")
-        if m.dtype != bool and not (m.size == 0 or np.issubdtype(m.dtype, np.integer)):
-            raise ValueError(f"mask must be boolean or integer, found dtype {m.dtype}")
-        return EventArray(self.t[m], self.x[m], self.y[m], self.p[m])
-
-    def between(self, t_start: float | None = None, t_end: float | None = None) -> EventArray:
-        """Events with ``t_start <= t < t_end`` (either bound may be None); needs sorted ``t``."""
-        i0 = 0 if t_start is None else int(np.searchsorted(self.t, t_start, side="left"))
-        i1 = len(self) if t_end is None else int(np.searchsorted(self.t, t_end, side="left"))
-        i1 = max(i0, i1)
-        return EventArray(self.t[i0:i1], self.x[i0:i1], self.y[i0:i1], self.p[i0:i1])
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, EventArray):
-            return NotImplemented
-        return all(np.array_equal(getattr(self, k), getattr(other, k)) for k in "txyp")
-
-    __hash__ = None  # type: ignore[assignment]
-
-    def __repr__(self) -> str:
-        if len(self) == 0:
-            return "EventArray(0 events)"
-        return f"EventArray({len(self)} events, t in [{self.t[0]:.9f}, {self.t[-1]:.9f}] s)"
-
-
-# ---------------------------------------------------------------------------------- reading events
 def _check_size(val: Any, name: str) -> int | None:
     if val is None:
         return None
@@ -521,35 +405,6 @@ def _format_events(t: NDArray, x: NDArray, y: NDArray, p: NDArray) -> memoryview
     offsets = np.frombuffer(line.buffers()[1], dtype=np.int32)[line.offset:line.offset + len(line) + 1]
     return memoryview(line.buffers()[2])[offsets[0]:offsets[-1]]
 
-
-# ---------------------------------------------------------------------------------- small text files
-def _text_lines(path: Path) -> list[tuple[int, list[bytes]]]:
-    """Non-blank, non-comment lines of a small text file as ``(line_number, fields)``.
-
-    Lines end with LF, CRLF or CR; fields are separated by runs of ASCII whitespace; lines
-    whose first field starts with ``#`` are comments.
-    """
-    data = path.read_bytes()
-    if data.startswith(_BOM):
-        data = data[len(_BOM):]
-    out = []
-    for k, raw in enumerate(_LINE_SPLIT_RE.split(data), start=1):
-        fields = raw.split()
-        if fields and not fields[0].startswith(b"#"):
-            out.append((k, fields))
-    return out
-
-
-def parse_float(path: Path, line: int, name: str, field: bytes) -> float:
-    """One finite decimal number (grammar ``FLOAT_RE``) or :class:`FormatError`."""
-    if FLOAT_RE.fullmatch(field) is None:
-        raise FormatError(path, line, f"{name} is not a decimal number: {field[:40]!r}")
-    v = float(field)
-    if not np.isfinite(v):
-        raise FormatError(path, line, f"{name} must be finite, found {field[:40]!r}")
-    return v
-
-
 def read_calib(path: str | Path, width: int | None = 240, height: int | None = 180) -> PinholeCamera:
     """Read an ECD ``calib.txt``: one line ``fx fy cx cy k1 k2 p1 p2 k3``.
 
@@ -659,59 +514,3 @@ def read_frame(path: str | Path) -> NDArray[np.uint8]:
     if img is None:
         raise FormatError(path, None, "OpenCV could not decode the image")
     return np.ascontiguousarray(img, dtype=np.uint8)
-
-
-# ---------------------------------------------------------------------------------- one recording
-@dataclass(frozen=True)
-class EcdRecording:
-    """One ECD sequence: calibration, events, ground-truth trajectory and frame index.
-
-    Attributes
-    ----------
-    folder : Path
-    camera : PinholeCamera
-        From ``calib.txt`` (240 x 180, distorted).
-    events : EventArray
-        All of ``events.txt`` (sensor pixels, checked inside the sensor).
-    trajectory : Trajectory
-        ``groundtruth.txt``: camera-to-world samples (TUM layout, ``X_w = R(q) X_c + p``,
-        Hamilton ``qx qy qz qw``); ``trajectory.pose_at(t)`` gives this package's world-to-camera
-        :class:`~eventgeom.Pose`.
-    image_times : ndarray, shape (F,)
-    image_paths : list of Path, length F
-    """
-
-    folder: Path
-    camera: PinholeCamera
-    events: EventArray
-    trajectory: Trajectory
-    image_times: NDArray[np.float64]
-    image_paths: list[Path]
-
-    def frame(self, i: int) -> NDArray[np.uint8]:
-        """Frame ``i`` as uint8 (H, W)."""
-        return read_frame(self.image_paths[i])
-
-
-def load_ecd(folder: str | Path | None = None) -> EcdRecording:
-    """Load an ECD sequence folder (default: ``dataset_dir("ecd_shapes_rotation")``).
-
-    Reads ``calib.txt``, ``events.txt`` (validated against the camera size), ``groundtruth.txt``
-    and ``images.txt``; frames are read on demand with :meth:`EcdRecording.frame`.
-
-    Raises
-    ------
-    eventgeom.paths.DataNotFoundError
-        If ``folder`` is None and the dataset is absent.
-    FormatError
-        If a file is malformed.
-    """
-    from ..paths import dataset_dir
-    from .trajectory import Trajectory
-
-    folder = dataset_dir("ecd_shapes_rotation") if folder is None else Path(folder)
-    camera = read_calib(folder / "calib.txt")
-    events = read_events(folder / "events.txt", width=camera.width, height=camera.height)
-    traj = Trajectory.from_tum(folder / "groundtruth.txt")
-    times, paths = read_image_index(folder / "images.txt")
-    return EcdRecording(folder, camera, events, traj, times, paths)

@@ -69,6 +69,10 @@ class Trajectory:
     quats_xyzw : array-like, shape (N, 4)
         Camera-to-world orientations ``R_wc``, Hamilton quaternions scalar last; normalised here
         (norms must be within ``QUAT_NORM_TOL`` of 1).
+    camera_offset : array-like, shape (3,), optional
+        Position of the optical centre relative to the sampled (motion-capture) pose, in the
+        camera frame (metres): queries return ``X_c = R X_w + t - camera_offset`` (see
+        :meth:`with_camera_offset`). Default zero: the samples are the camera.
 
     Raises
     ------
@@ -77,7 +81,7 @@ class Trajectory:
         quaternions.
     """
 
-    def __init__(self, times: Any, positions: Any, quats_xyzw: Any) -> None:
+    def __init__(self, times: Any, positions: Any, quats_xyzw: Any, camera_offset: Any = None) -> None:
         times = as_array(times, "times", (None,))
         n = times.shape[0]
         if n < 2:
@@ -92,6 +96,8 @@ class Trajectory:
         if np.any(np.abs(norms - 1.0) > QUAT_NORM_TOL):
             raise ValueError(f"quats_xyzw must be unit quaternions (within {QUAT_NORM_TOL}), found "
                              f"norms in [{norms.min():.6g}, {norms.max():.6g}]")
+        self._offset = (np.zeros(3) if camera_offset is None
+                        else as_array(camera_offset, "camera_offset", (3,)).copy())
         self._times = times
         self._positions = positions
         self._quats = quats / norms[:, None]
@@ -115,8 +121,72 @@ class Trajectory:
         return cls(times, positions, quats)
 
     def to_tum(self, path: str | Path) -> None:
-        """Write the samples as a TUM file (camera-to-world, unit quaternions)."""
-        write_tum(path, self._times, self._positions, self._quats)
+        """Write the samples as a TUM file (camera-to-world, unit quaternions); with a camera
+        offset, the positions written are the optical centres ``p + R_wc camera_offset``."""
+        pos = self._positions
+        if np.any(self._offset):
+            pos = pos + self._rot_wc.apply(self._offset)
+        write_tum(path, self._times, pos, self._quats)
+
+    def with_camera_offset(self, offset: Any) -> Trajectory:
+        """The same samples with the optical centre at ``offset`` from the sampled pose.
+
+        Parameters
+        ----------
+        offset : array-like, shape (3,)
+            Camera frame, metres; replaces this trajectory's :attr:`camera_offset`. Poses of
+            the result are ``X_c = R X_w + t - offset`` with ``(R, t)`` those of the samples.
+
+        Returns
+        -------
+        Trajectory
+            ``self`` if the offset is unchanged.
+        """
+        offset = as_array(offset, "offset", (3,))
+        if np.array_equal(offset, self._offset):
+            return self
+        return Trajectory(self._times, self._positions, self._quats, offset)
+
+    def smoothed(self, sigma: float) -> Trajectory:
+        """The samples smoothed by a Gaussian of ``sigma`` seconds (camera offset kept).
+
+        Positions are Gaussian-weighted means of the samples within ``4 sigma``; orientations
+        are each sample's rotation moved by the weighted mean of its neighbours' rotation
+        vectors relative to it (a one-step Karcher mean). Times are unchanged. This removes the
+        motion-capture jitter (single 5 ms steps of up to about 1 degree) that would otherwise
+        show in anything rendered or projected along the ground truth.
+
+        Parameters
+        ----------
+        sigma : float
+            Seconds, >= 0; ``0`` returns ``self``.
+
+        Returns
+        -------
+        Trajectory
+
+        Raises
+        ------
+        ValueError
+            If ``sigma`` is negative or not finite.
+        """
+        sigma = float(sigma)
+        if not (np.isfinite(sigma) and sigma >= 0):
+            raise ValueError(f"sigma must be a non-negative number of seconds, found {sigma!r}")
+        if sigma == 0:
+            return self
+        ts, P, rot = self._times, self._positions, self._rot_wc
+        N = ts.size
+        K = max(1, int(np.ceil(4.0 * sigma / self._median_dt)))
+        idx = np.arange(N)[:, None] + np.arange(-K, K + 1)[None, :]
+        valid = (idx >= 0) & (idx < N)
+        idx = np.clip(idx, 0, N - 1)
+        w = np.where(valid, np.exp(-0.5 * ((ts[idx] - ts[:, None]) / sigma) ** 2), 0.0)
+        w /= w.sum(axis=1, keepdims=True)
+        P_s = np.einsum("nk,nki->ni", w, P[idx])
+        rel = (rot[np.repeat(np.arange(N), 2 * K + 1)].inv() * rot[idx.ravel()]).as_rotvec().reshape(N, -1, 3)
+        rot_s = rot * Rotation.from_rotvec(np.einsum("nk,nki->ni", w, rel))
+        return Trajectory(ts, P_s, rot_s.as_quat(), self._offset)
 
     # ------------------------------------------------------------------ samples
     @property
@@ -133,6 +203,11 @@ class Trajectory:
     def quats_xyzw(self) -> Array:
         """Camera-to-world unit quaternions (Hamilton, scalar last), shape (N, 4) (a copy)."""
         return self._quats.copy()
+
+    @property
+    def camera_offset(self) -> Array:
+        """Optical centre relative to the sampled pose, camera frame (metres), shape (3,) (a copy)."""
+        return self._offset.copy()
 
     @property
     def time_range(self) -> tuple[float, float]:
@@ -177,6 +252,8 @@ class Trajectory:
         t_lo, t_hi = self._times[i], self._times[i + 1]
         w = ((ts - t_lo) / (t_hi - t_lo))[:, None]
         p = (1.0 - w) * self._positions[i] + w * self._positions[i + 1]
+        if np.any(self._offset):
+            p = p + R_wc @ self._offset
         return R_wc, p
 
     def poses_at(self, ts: Any) -> tuple[Array, Array]:
@@ -199,9 +276,15 @@ class Trajectory:
         ValueError
             If a time is outside :attr:`time_range` (or NaN).
         """
-        R_wc, p = self.camera_to_world_at(ts)
+        ts = self._check_times(ts, "ts")
+        R_wc = self._slerp(ts).as_matrix().reshape(-1, 3, 3)
+        i = np.clip(np.searchsorted(self._times, ts, side="right") - 1, 0, len(self) - 2)
+        w = ((ts - self._times[i]) / (self._times[i + 1] - self._times[i]))[:, None]
+        p = (1.0 - w) * self._positions[i] + w * self._positions[i + 1]
         R_cw = np.transpose(R_wc, (0, 2, 1))
         t_cw = -np.einsum("nij,nj->ni", R_cw, p)
+        if np.any(self._offset):
+            t_cw = t_cw - self._offset
         return R_cw, t_cw
 
     def pose_at(self, t: float) -> Pose:
@@ -284,7 +367,7 @@ class Trajectory:
 
         # translation: t_cw(t_i) = exp([omega]x tau_i) t0 + v tau_i + b tau_i^2 (linear in t0, v, b)
         R_cw_i = np.transpose(self._rot_wc[idx.ravel()].as_matrix(), (0, 2, 1)).reshape(m, -1, 3, 3)
-        t_cw_i = -np.einsum("mkij,mkj->mki", R_cw_i, self._positions[idx])
+        t_cw_i = -np.einsum("mkij,mkj->mki", R_cw_i, self._positions[idx]) - self._offset
         E = so3_exp(omega[:, None, :] * tau[..., None])  # (M, K, 3, 3)
         eye = np.eye(3)
         B = np.concatenate([E, s[..., None, None] * eye, (s * s)[..., None, None] * eye],
@@ -301,7 +384,41 @@ class Trajectory:
         omega, v = self.velocities_at(np.array([float(t)]), smoothing)
         return Velocity(omega[0], v[0])
 
-    def angular_speed_deg(self, ts: Any, smoothing: float = DEFAULT_SMOOTHING) -> Array:
-        """Rotation speed ``|omega|`` in degrees per second at times ``ts``, shape (M,)."""
-        omega, _ = self.velocities_at(ts, smoothing)
-        return np.degrees(np.linalg.norm(omega, axis=1))
+    def angular_speed_deg(self, ts: Any, half_window: float = 0.01) -> Array:
+        """Rotation speed (deg/s) at times ``ts`` (M,), shape (M,).
+
+        The angle between the interpolated orientations ``half_window`` seconds either side of
+        each time (clipped to :attr:`time_range`) divided by their time difference: a central
+        difference that averages the 5 ms motion-capture jitter over the window.
+        """
+        ts = as_array(ts, "ts", (None,), finite=False)
+        h = float(half_window)
+        if not (h > 0 and np.isfinite(h)):
+            raise ValueError(f"half_window must be a positive number of seconds, found {half_window!r}")
+        lo, hi = self.time_range
+        ta, tb = np.clip(ts - h, lo, hi), np.clip(ts + h, lo, hi)
+        R0, _ = self.poses_at(ta)
+        R1, _ = self.poses_at(tb)
+        dR = np.einsum("nij,nkj->nik", R1, R0)
+        cos = np.clip((np.trace(dR, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        return np.degrees(np.arccos(cos)) / np.maximum(tb - ta, 1e-9)
+
+    def jitter_deg(self, ts: Any, half_window: float = 0.015, step: float = 0.005) -> Array:
+        """Local roughness of the orientation at times ``ts`` (M,), degrees, shape (M,).
+
+        The orientation is sampled every ``step`` seconds over ``+- half_window`` (which must lie
+        inside :attr:`time_range`); the score is the largest deviation of a sample from the
+        geodesic midpoint of its two neighbours (the ECD ground truth has single 5 ms steps of up
+        to about 1 degree, which would bias anything built on such an instant).
+        """
+        ts = as_array(ts, "ts", (None,), finite=False)
+        offs = np.arange(-half_window, half_window + 0.5 * step, step)
+        R, _ = self.poses_at((ts[:, None] + offs[None, :]).ravel())
+        R = R.reshape(ts.size, offs.size, 3, 3)
+        Rp, Rc, Rn = R[:, :-2], R[:, 1:-1], R[:, 2:]
+        # midpoint of neighbours: Rp exp(0.5 log(Rp^T Rn)); deviation angle of Rc from it
+        rel = Rotation.from_matrix(np.einsum("nkji,nkjl->nkil", Rp, Rn).reshape(-1, 3, 3))
+        half = Rotation.from_rotvec(0.5 * rel.as_rotvec()).as_matrix().reshape(Rp.shape)
+        mid = np.einsum("nkij,nkjl->nkil", Rp, half)
+        dev = Rotation.from_matrix(np.einsum("nkji,nkjl->nkil", mid, Rc).reshape(-1, 3, 3)).magnitude()
+        return np.degrees(dev.reshape(ts.size, -1).max(axis=1))

@@ -27,7 +27,8 @@ from scipy.spatial.transform import Rotation
 
 from .._checks import as_array
 from ..geometry import Pose
-from .ecd import FormatError, _text_lines, parse_float
+from ._text import FormatError, parse_float
+from ._text import text_lines as _text_lines
 
 __all__ = ["read_tum", "write_tum", "write_tum_poses", "poses_to_tum", "QUAT_NORM_TOL"]
 
