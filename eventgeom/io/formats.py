@@ -1,12 +1,12 @@
 """Event files written by cameras: iniVation AEDAT4, Prophesee EVT2/EVT3 ``.raw`` and ``.dat``, HDF5.
 
-Every reader returns an :class:`~eventgeom.io.ecd.EventArray` (sensor pixels, polarity 0/1) with
+Every reader returns an :class:`~eventgeom.io.EventArray` (sensor pixels, polarity 0/1) with
 absolute times in seconds: the file's microsecond clock (AEDAT4: as stored; EVT/DAT: plus the
 header's ``t0``; HDF5: plus ``t_offset``) divided by 1e6. Decoding of AEDAT4, EVT and DAT goes
 through ``faery`` (its Rust decoders and encoders); HDF5 (``events/{x,y,t,p}``, ``t`` in
 microseconds, optional ``t_offset`` and ``ms_to_idx`` as in DSEC) through ``h5py``, with
 ``hdf5plugin`` imported when present for Blosc-compressed files. A file that is truncated, of
-another format, or malformed raises :class:`~eventgeom.io.ecd.FormatError`.
+another format, or malformed raises :class:`~eventgeom.io.FormatError`.
 
 Entry points: :func:`read_event_file` (format from magic bytes, then extension),
 :func:`write_event_file`, :func:`event_file_info`, and the per-format readers
@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .ecd import EventArray, FormatError
+from ._text import FormatError
+from .events import EventArray
 
 __all__ = ["EVENT_FORMATS", "EventFileInfo", "detect_event_format", "event_file_info", "read_event_file",
            "read_aedat4", "read_evt", "read_dat", "read_hdf5", "write_event_file"]
