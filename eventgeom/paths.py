@@ -1,13 +1,14 @@
-"""Where the real recordings are: one function, overridable by ``EVENTGEOM_DATA``."""
+"""Where the real recordings are (``$EVENTGEOM_DATA``) and where results are cached (``$EVENTGEOM_CACHE``)."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-__all__ = ["data_dir", "dataset_dir", "DataNotFoundError"]
+__all__ = ["data_dir", "dataset_dir", "cache_dir", "DataNotFoundError"]
 
 ENV_VAR = "EVENTGEOM_DATA"
+CACHE_ENV_VAR = "EVENTGEOM_CACHE"
 
 
 class DataNotFoundError(FileNotFoundError):
@@ -41,3 +42,10 @@ def dataset_dir(name: str = "ecd_shapes_rotation") -> Path:
         raise DataNotFoundError(f"dataset {name!r} not found at {p}; set {ENV_VAR} to the folder "
                                 f"that contains {name}/")
     return p
+
+
+def cache_dir() -> Path:
+    """The folder for cached results (wall maps, textures): ``$EVENTGEOM_CACHE`` if set, else
+    ``~/.cache/eventgeom``. Not created here: writers create it on demand."""
+    env = os.environ.get(CACHE_ENV_VAR)
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "eventgeom"

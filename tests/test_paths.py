@@ -26,3 +26,13 @@ def test_missing_dataset_error_says_where_and_how(monkeypatch, tmp_path):
     with pytest.raises(DataNotFoundError, match="EVENTGEOM_DATA") as exc:
         dataset_dir("nothing_here")
     assert str(tmp_path) in str(exc.value) and isinstance(exc.value, FileNotFoundError)
+
+
+def test_cache_dir_env_override_and_default(monkeypatch, tmp_path):
+    from eventgeom.paths import cache_dir
+
+    monkeypatch.setenv("EVENTGEOM_CACHE", str(tmp_path / "c"))
+    assert cache_dir() == tmp_path / "c"
+    assert not (tmp_path / "c").exists()  # created by writers, not by asking
+    monkeypatch.delenv("EVENTGEOM_CACHE")
+    assert cache_dir() == Path.home() / ".cache" / "eventgeom"

@@ -1,4 +1,4 @@
-"""Tests of the wall map (eventgeom.wallmap): synthetic planar scenes for the logic, the real
+"""Tests of the wall map (eventgeom.realdata.wallmap): synthetic planar scenes for the logic, the real
 recording (skipped when absent) for the committed map's validation numbers."""
 
 from __future__ import annotations
@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 
 from eventgeom import PinholeCamera, Pose
-from eventgeom import wallmap as wm
+from eventgeom.errors import DegenerateError
 from eventgeom.geometry import so3_exp
 from eventgeom.io import Trajectory
 from eventgeom.paths import DataNotFoundError, dataset_dir
+from eventgeom.realdata import wallmap as wm
+from eventgeom.realdata.wallmap import _geom
 
 # camera axes in the world: x_c -> -y_w, y_c -> -z_w, z_c -> +x_w (looking at a wall x ~ 5)
 R_WC0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -48,7 +50,7 @@ def _scene(rng: np.random.Generator, n_frames: int = 12, n_segments: int = 14,
                 [15, 15], [225, 165])
     uv = np.stack([a, b], 1)
     P = true_poses[0]
-    segs = wm._lift(CAM.K, P.R[None], P.t[None], uv[None], n, d)[0]
+    segs = _geom.lift(CAM.K, P.R[None], P.t[None], uv[None], n, d)[0]
     # frame times are stored so that frame_poses (time + FRAME_POSE_OFFSET) hits the samples
     traj = Trajectory.from_poses(times + wm.FRAME_POSE_OFFSET, poses)
     return SimpleNamespace(camera=CAM, trajectory=traj, image_times=times, image_paths=[],
@@ -62,7 +64,7 @@ def _detections(rng: np.random.Generator, sc: SimpleNamespace, noise: float = 0.
     frames, uvs = [], []
     for k, P in enumerate(sc.true_poses):
         p = wm.project_points(CAM.K, P.R[None], P.t[None], sc.segments[None])[0]
-        vis = wm._inside(CAM, p, 3.0).all(axis=1)
+        vis = _geom.inside(CAM, p, 3.0).all(axis=1)
         p = p[vis] + rng.normal(0.0, noise, p[vis].shape)
         if split:
             m = p[:, 0] + rng.uniform(0.4, 0.6, (p.shape[0], 1)) * (p[:, 1] - p[:, 0])
@@ -88,7 +90,7 @@ def test_lift_then_project_round_trip() -> None:
     n, d = sc.plane
     R, t = wm.frame_poses(sc, [0, 1, 2])
     uv = rng.uniform([0, 0], [240, 180], size=(3, 7, 2))
-    X = wm._lift(CAM.K, R, t, uv, n, d)
+    X = _geom.lift(CAM.K, R, t, uv, n, d)
     np.testing.assert_allclose(X @ n, d, atol=1e-9)
     np.testing.assert_allclose(wm.project_points(CAM.K, R, t, X), uv, atol=1e-8)
 
@@ -136,7 +138,7 @@ def test_estimate_wall_plane_needs_baseline() -> None:
     rng = np.random.default_rng(6)
     sc = _scene(rng, n_frames=4)
     det = _detections(rng, sc)
-    with pytest.raises(wm.DegenerateError, match="min_baseline"):
+    with pytest.raises(DegenerateError, match="min_baseline"):
         wm.estimate_wall_plane(sc, det=det, min_baseline=5.0)
 
 
@@ -175,7 +177,7 @@ def test_merged_lines_fit_their_detections_to_the_noise_level() -> None:
         R, t = wm.frame_poses(sc, det.frame[keep])
         seg = wmap.segments[label[keep]]
         D = seg[:, 1] - seg[:, 0]
-        r = wm._line_pixel_residuals(CAM.K, R, t, seg[:, 0], D / np.linalg.norm(D, axis=1, keepdims=True),
+        r = _geom.line_pixel_residuals(CAM.K, R, t, seg[:, 0], D / np.linalg.norm(D, axis=1, keepdims=True),
                                      det.uv[keep])
         rms.append(np.sqrt(np.mean(r ** 2)))
         L = wmap.lines()
@@ -228,7 +230,7 @@ def test_event_distances_and_support() -> None:
                          x=uv_all[:, 0], y=uv_all[:, 1], p=np.ones(uv_all.shape[0], int))
     near, D = wm.event_distances(sc, wmap, ev)
     np.testing.assert_allclose(near[:40], 0.3, atol=1e-6)
-    far_d = wm._point_segment_dist(far[:, None], p[None, :, 0], p[None, :, 1]).min(axis=1)
+    far_d = _geom.point_segment_dist(far[:, None], p[None, :, 0], p[None, :, 1]).min(axis=1)
     np.testing.assert_allclose(near[40:], far_d, atol=1e-9)
     lab = wm.label_support(sc, wmap, events=ev)
     assert lab.support[0] == 40
@@ -275,13 +277,13 @@ def test_camera_offset_view_shifts_translations() -> None:
     rng = np.random.default_rng(11)
     sc = _scene(rng, n_frames=3)
     delta = np.array([0.01, -0.02, 0.03])
-    v = wm.with_camera_offset(sc, delta)
+    v = sc.trajectory.with_camera_offset(delta)
     R0, t0 = sc.trajectory.poses_at([0.5])
-    R1, t1 = v.trajectory.poses_at([0.5])
+    R1, t1 = v.poses_at([0.5])
     np.testing.assert_allclose(R1, R0)
     np.testing.assert_allclose(t1, t0 - delta)
-    assert v.camera is sc.camera
-    assert wm.with_camera_offset(sc, np.zeros(3)) is sc
+    assert v.with_camera_offset(np.zeros(3)).with_camera_offset(np.zeros(3)) is not v
+    np.testing.assert_allclose(v.with_camera_offset(np.zeros(3)).poses_at([0.5])[1], t0)
 
 
 # ------------------------------------------------------------------------------------ detection
@@ -421,7 +423,7 @@ def test_committed_map_held_out_target(committed_validation) -> None:  # noqa: A
     assert np.all(wmap.support >= 0)
     np.testing.assert_allclose(wmap.support, v["support"], atol=2)  # text rounding of endpoints
     assert np.sum(wmap.support < 20) >= 1
-    # the issue's target, on the 13 held-out slow frames (repeated detections are merged: one
+    # the held-out target, on the 13 held-out slow frames (repeated detections are merged: one
     # segment per edge, checked by the synthetic merge test)
     assert v["held_out_n"] > 200
     assert v["held_out_median_px"] <= wm.TARGETS["held_out_median_px"]
@@ -431,14 +433,14 @@ def test_committed_map_held_out_target(committed_validation) -> None:  # noqa: A
 
 def test_committed_map_events_within_2px_target(committed_validation) -> None:  # noqa: ANN001
     _, v = committed_validation
-    # the issue's target on all 9,058 real events of the first 0.5 s (measured 93.2 %)
+    # the 2 px target on all 9,058 real events of the first 0.5 s (measured 93.2 %)
     assert v["n_events"] == 9058
     assert v["events_within_2px"] >= wm.TARGETS["events_within_2px"]
     # regression bound on the median (measured 0.562 px; the target is in the xfail below)
     assert v["events_median_px"] <= 0.59
 
 
-@pytest.mark.xfail(reason="issue 5 target for the real events' median (<= 0.45 px) is not reached: "
+@pytest.mark.xfail(reason="the target for the real events' median (<= 0.45 px) is not reached: "
                           "0.562 px; even lines fitted to these very events (circular) only reach "
                           "0.500 px at the plain interpolated ground truth, whose jitter in the "
                           "first 0.5 s sets the floor (benchmarks/wallmap_validation.py)", strict=False)

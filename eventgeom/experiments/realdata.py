@@ -3,8 +3,8 @@
 Every function returns a :class:`matplotlib.figure.Figure` (never shows it). Pixels are undistorted
 (the ideal pinhole camera with the calibration's ``K``); the map is projected at the interpolated
 ground-truth pose (frames at ``+ FRAME_POSE_OFFSET``, events at their own time), moved by the map's
-``camera_offset`` (:func:`eventgeom.wallmap.with_camera_offset`). Edges drawn in orange have fewer
-than ``min_events`` supporting real events (sheet borders, tape); edges in cyan have more.
+``camera_offset`` (:meth:`eventgeom.io.EcdRecording.with_camera_offset`). Edges drawn in orange have
+fewer than ``min_events`` supporting real events (sheet borders, tape); edges in cyan have more.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..wallmap import (
+from ..io import EcdRecording
+from ..realdata.wallmap import (
     FRAME_POSE_OFFSET,
     TARGETS,
     WallMap,
@@ -24,13 +25,12 @@ from ..wallmap import (
     project_points,
     undistort_frame,
     validate_map,
-    with_camera_offset,
 )
 
 __all__ = ["fig_frames_with_map", "fig_events_with_map", "fig_validation", "event_image"]
 
 
-def _read(rec: Any, k: int) -> NDArray[np.uint8]:
+def _read(rec: EcdRecording, k: int) -> NDArray[np.uint8]:
     from ..io import read_frame
 
     return read_frame(rec.image_paths[int(k)])
@@ -47,7 +47,7 @@ def _draw_map(ax: Any, p: NDArray, support: NDArray, min_events: int, lw: float 
     ax.add_collection(LineCollection(p[weak], colors="orange", linewidths=lw, label=f"< {min_events} events"))
 
 
-def fig_frames_with_map(rec: Any, wmap: WallMap, frames: Any, min_events: int = 20, ncols: int = 3,
+def fig_frames_with_map(rec: EcdRecording, wmap: WallMap, frames: Any, min_events: int = 20, ncols: int = 3,
                         size: float = 3.2) -> Any:
     """Undistorted frames ``frames`` (indices) with the map projected at their ground-truth poses."""
     import matplotlib.pyplot as plt
@@ -55,7 +55,7 @@ def fig_frames_with_map(rec: Any, wmap: WallMap, frames: Any, min_events: int = 
     frames = np.atleast_1d(np.asarray(frames, dtype=np.int64))
     if frames.size == 0:
         raise ValueError("frames: need at least one frame index, found none")
-    recc = with_camera_offset(rec, wmap.camera_offset)
+    recc = rec.with_camera_offset(wmap.camera_offset)
     cam = rec.camera
     R, t = frame_poses(recc, frames)
     p = project_points(cam.K, R, t, np.broadcast_to(wmap.segments[None], (frames.size,) + wmap.segments.shape))
@@ -79,7 +79,7 @@ def fig_frames_with_map(rec: Any, wmap: WallMap, frames: Any, min_events: int = 
     return fig
 
 
-def event_image(rec: Any, events: Any = None) -> NDArray[np.float64]:
+def event_image(rec: EcdRecording, events: Any = None) -> NDArray[np.float64]:
     """Signed event count per undistorted pixel (rounded), shape (height, width): +1 per ON event,
     -1 per OFF event."""
     ev = rec.events if events is None else events
@@ -93,7 +93,7 @@ def event_image(rec: Any, events: Any = None) -> NDArray[np.float64]:
     return img
 
 
-def fig_events_with_map(rec: Any, wmap: WallMap, events: Any = None, min_events: int = 20,
+def fig_events_with_map(rec: EcdRecording, wmap: WallMap, events: Any = None, min_events: int = 20,
                         time: float | None = None) -> Any:
     """Left: event image of the real slice (undistorted) with the map projected at the ground-truth
     pose at ``time`` (default the middle of the slice). Right: every event coloured by its distance
@@ -101,7 +101,7 @@ def fig_events_with_map(rec: Any, wmap: WallMap, events: Any = None, min_events:
     import matplotlib.pyplot as plt
 
     ev = rec.events if events is None else events
-    recc = with_camera_offset(rec, wmap.camera_offset)
+    recc = rec.with_camera_offset(wmap.camera_offset)
     cam = rec.camera
     t_ev = np.asarray(ev.t, float)
     if time is None:
@@ -131,14 +131,14 @@ def fig_events_with_map(rec: Any, wmap: WallMap, events: Any = None, min_events:
     return fig
 
 
-def fig_validation(rec: Any, wmap: WallMap, held_out_frames: Any = None,
+def fig_validation(rec: EcdRecording, wmap: WallMap, held_out_frames: Any = None,
                    validation: dict[str, Any] | None = None) -> Any:
     """Histograms of the held-out frame errors and the real events' distances with the issue's
     targets, and each segment's event support."""
     import matplotlib.pyplot as plt
 
     v = validate_map(rec, wmap, held_out_frames) if validation is None else validation
-    recc = with_camera_offset(rec, wmap.camera_offset)
+    recc = rec.with_camera_offset(wmap.camera_offset)
     err, _ = held_out_errors(recc, wmap, v["held_out_frames"])
     near, _ = event_distances(recc, wmap)
     fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
