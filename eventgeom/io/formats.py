@@ -306,6 +306,9 @@ def _decode(path: Path, fmt: str, t_start: float | None, t_end: float | None) ->
         for packet in decoder:
             if len(packet) == 0:
                 continue
+            if t_start is None and t_end is None:
+                parts.append(packet)
+                continue
             t = packet["t"].astype(np.float64) / 1e6
             if t_end is not None and t[0] >= t_end:  # packets are in time order
                 break
@@ -314,7 +317,7 @@ def _decode(path: Path, fmt: str, t_start: float | None, t_end: float | None) ->
                 keep &= t >= t_start
             if t_end is not None:
                 keep &= t < t_end
-            parts.append(packet[keep] if not keep.all() else packet)
+            parts.append(packet if keep.all() else packet[keep])
     except BaseException as exc:
         _reraise(path, fmt, exc)
     if not parts:
