@@ -6,10 +6,13 @@ For slice ``s`` of line ``l`` (``d, m`` world Plücker) and its event bearings `
   ``vec(R) = R.ravel(order="F")``;
 * collinearity: ``h . (R m + [t]x R d) = 0``; with ``E = [t]x R`` the linear form
   ``(m (x) h) . vec(R) + (d (x) h) . vec(E)``;
-* velocity (constant-velocity model about ``t0 = 0``, pose ``(R0, t0)`` known):
+* velocity (constant-velocity model about ``t0``, ``tau = t - t0``, pose ``(R0, t_0)`` at ``t0`` known):
   first-order orthogonality ``n . R0 d + tau omega . ((R0 d) x n) = 0`` (linear in ``omega``) and
   collinearity ``h . Q m_c0 + tau v . ((Q R0 d) x h) = 0`` with ``Q = exp([omega]x tau)`` and
-  ``m_c0 = R0 m + [t0]x R0 d`` (linear in ``v`` for a given ``omega``).
+  ``m_c0 = R0 m + [t_0]x R0 d`` (linear in ``v`` for a given ``omega``).
+
+The velocity functions take ``t0`` (absolute seconds; ``None``: ``obs.t0``) and form
+``tau = t - t0`` once, in float64, before any product.
 
 ``derivations/constraints.py`` derives each of these symbolically; a test compares them.
 """
@@ -67,14 +70,27 @@ def point_line_distance(lines: Lines3D, obs: Observations, R: Any, t: Any) -> Ar
     return np.einsum("ei,ei->e", obs.event_bearing, l) / np.hypot(l[:, 0], l[:, 1])
 
 
-def event_image_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any, v: Any) -> Array:
-    """Image line of every event's line at the event's own time (constant-velocity model), (E, 3)."""
-    Qa, Qm = _rotated_lines(lines, obs, pose, omega)
-    return Qm + obs.event_time[:, None] * cross3(np.asarray(v, float)[None, :], Qa)
+def _taus(obs: Observations, t0: float | None) -> tuple[Array, Array]:
+    """``(slice_time - t0, event_time - t0)`` in float64 (``t0=None``: ``obs.t0``)."""
+    t = obs.t0 if t0 is None else float(t0)
+    if not np.isfinite(t):
+        raise ValueError(f"t0 must be finite, found {t0!r}")
+    return obs.slice_time - t, obs.event_time - t
 
 
-def _rotated_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) -> tuple[Array, Array]:
-    """Per event: ``Q R0 d`` and ``Q m_c0`` with ``Q = exp([omega]x tau_e)``, shapes (E, 3).
+def event_image_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any, v: Any,
+                      t0: float | None = None) -> Array:
+    """Image line of every event's line at the event's own time (constant-velocity model about
+    ``t0``, ``pose`` at ``t0``; ``t0=None``: ``obs.t0``), shape (E, 3)."""
+    st, et = _taus(obs, t0)
+    Qa, Qm = _rotated_lines(lines, obs, pose, omega, st, et)
+    return Qm + et[:, None] * cross3(np.asarray(v, float)[None, :], Qa)
+
+
+def _rotated_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any, st: Array,
+                   et: Array) -> tuple[Array, Array]:
+    """Per event: ``Q R0 d`` and ``Q m_c0`` with ``Q = exp([omega]x tau_e)``, shapes (E, 3); ``st``,
+    ``et``: slice and event ``tau``.
 
     When every event carries its slice's time (windows as instants, as in the reference
     generator) the rotations are computed once per slice and gathered.
@@ -84,11 +100,11 @@ def _rotated_lines(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) ->
     m0 = m @ pose.R.T + cross3(pose.t[None, :], a0)
     es = obs.event_slice
     w = np.asarray(omega, float)[None, :]
-    if np.array_equal(obs.event_time, obs.slice_time[es]):
-        phi = w * obs.slice_time[:, None]
+    if np.array_equal(et, st[es]):
+        phi = w * st[:, None]
         c = so3_coeffs(phi)
         return so3_rotate(phi, a0, c)[es], so3_rotate(phi, m0, c)[es]
-    phi = w * obs.event_time[:, None]
+    phi = w * et[:, None]
     c = so3_coeffs(phi)
     return so3_rotate(phi, a0[es], c), so3_rotate(phi, m0[es], c)
 
@@ -111,23 +127,27 @@ def collinearity_rows(lines: Lines3D, obs: Observations) -> Array:
     return out
 
 
-def omega_rows(lines: Lines3D, obs: Observations, pose: Pose) -> tuple[Array, Array]:
+def omega_rows(lines: Lines3D, obs: Observations, pose: Pose, t0: float | None = None) -> tuple[Array, Array]:
     """First-order orthogonality rows in ``omega``: ``A @ omega ~ b``, shapes (S, 3), (S,).
 
-    ``A_s = tau_s (R0 d_s) x n_s`` and ``b_s = -n_s . R0 d_s`` with ``tau_s = slice_time``.
+    ``A_s = tau_s (R0 d_s) x n_s`` and ``b_s = -n_s . R0 d_s`` with ``tau_s = slice_time - t0``
+    (``t0=None``: ``obs.t0``; ``pose`` is the pose at ``t0``).
     """
     d, _ = _line_of_slice(lines, obs)
     a = d @ pose.R.T
     n = obs.slice_normal
-    return obs.slice_time[:, None] * np.cross(a, n), -np.einsum("si,si->s", n, a)
+    st, _ = _taus(obs, t0)
+    return st[:, None] * np.cross(a, n), -np.einsum("si,si->s", n, a)
 
 
-def v_rows(lines: Lines3D, obs: Observations, pose: Pose, omega: Any) -> tuple[Array, Array]:
+def v_rows(lines: Lines3D, obs: Observations, pose: Pose, omega: Any,
+           t0: float | None = None) -> tuple[Array, Array]:
     """Collinearity rows in ``v`` for a given ``omega``: ``A @ v ~ b``, shapes (E, 3), (E,).
 
     ``A_e = tau_e (Q R0 d) x h_e`` and ``b_e = -h_e . Q m_c0``, ``Q = exp([omega]x tau_e)``,
-    ``tau_e = event_time``.
+    ``tau_e = event_time - t0`` (``t0=None``: ``obs.t0``; ``pose`` is the pose at ``t0``).
     """
-    Qa, Qm = _rotated_lines(lines, obs, pose, omega)
-    tau, h = obs.event_time, obs.event_bearing
+    st, tau = _taus(obs, t0)
+    Qa, Qm = _rotated_lines(lines, obs, pose, omega, st, tau)
+    h = obs.event_bearing
     return tau[:, None] * cross3(Qa, h), -np.einsum("ei,ei->e", h, Qm)

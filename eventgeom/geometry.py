@@ -4,9 +4,12 @@ Conventions
 -----------
 * A :class:`Pose` maps world to camera: ``X_c = R X_w + t`` (``R = R_cw``, ``t = t_cw``).
 * A :class:`Velocity` holds the angular velocity ``omega`` (rad/s) and linear velocity ``v``
-  (m/s) of the constant-velocity model about the reference time ``t0 = 0``::
+  (m/s) of the constant-velocity model about a reference time ``t0`` (absolute seconds, default
+  0), with ``tau = t - t0`` and ``(R0, t_0)`` the pose at ``t0``::
 
-      R(tau) = exp([omega]x tau) R0,     t(tau) = exp([omega]x tau) t0 + v tau.
+      R(tau) = exp([omega]x tau) R0,     t(tau) = exp([omega]x tau) t_0 + v tau.
+
+* :class:`Pose` and :class:`Velocity` store read-only float64 copies of their arrays.
 
 * Cayley parameters ``s`` give ``R = ((1 - s's) I + 2[s]x + 2 s s') / (1 + s's)``; the
   unnormalised ``R~(s)`` is the numerator. Cayley cannot represent 180-degree rotations.
@@ -23,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from ._checks import as_array
+from ._checks import as_array, frozen
 
 __all__ = [
     "skew", "unskew", "cross3", "so3_exp", "so3_coeffs", "so3_rotate", "so3_left_jacobian_T_apply", "so3_log",
@@ -253,12 +256,15 @@ class Pose:
         t = as_array(self.t, "t", (3,))
         if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
             raise ValueError("R must be a rotation matrix (R'R = I, det R = +1)")
-        object.__setattr__(self, "R", R)
-        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "R", frozen(R, self.R))
+        object.__setattr__(self, "t", frozen(t, self.t))
 
     @classmethod
     def _unchecked(cls, R: Array, t: Array) -> Pose:
-        """Internal fast path for solver outputs already known to be valid (no checks, no copies)."""
+        """Internal fast path for solver outputs already known to be valid: C-contiguous float64
+        arrays owned by the new pose (no checks, no copies; they are made read-only)."""
+        R.setflags(write=False)
+        t.setflags(write=False)
         obj = object.__new__(cls)
         object.__setattr__(obj, "R", R)
         object.__setattr__(obj, "t", t)
@@ -303,14 +309,25 @@ class Pose:
         X = as_array(X, "X", (3,), batch=True)
         return X @ self.R.T + self.t
 
-    def at(self, tau: float, velocity: Velocity) -> Pose:
-        """Pose at time ``tau`` under the constant-velocity model (see module docstring)."""
-        Q = so3_exp(np.asarray(velocity.omega) * float(tau))
-        return Pose(Q @ self.R, Q @ self.t + velocity.v * float(tau))
+    def at(self, t: float, velocity: Velocity, t0: float = 0.0) -> Pose:
+        """Pose at time ``t`` under the constant-velocity model, ``self`` being the pose at ``t0``.
 
-    def at_times(self, tau: Any, velocity: Velocity) -> tuple[Array, Array]:
-        """Batched :meth:`at`: rotations (N, 3, 3) and translations (N, 3) at times ``tau`` (N,)."""
-        tau = as_array(tau, "tau", (None,))
+        Parameters
+        ----------
+        t : float
+            Seconds, on the same clock as ``t0`` (``tau = t - t0`` is formed first, in float64).
+        velocity : Velocity
+        t0 : float
+            Reference time of ``self`` and ``velocity`` (default 0: ``t`` is then ``tau``).
+        """
+        tau = _tau(np.asarray([t], np.float64), t0, "t")[0]
+        Q = so3_exp(velocity.omega * tau)
+        return Pose(Q @ self.R, Q @ self.t + velocity.v * tau)
+
+    def at_times(self, t: Any, velocity: Velocity, t0: float = 0.0) -> tuple[Array, Array]:
+        """Batched :meth:`at`: rotations (N, 3, 3) and translations (N, 3) at times ``t`` (N,),
+        seconds on the clock of ``t0`` (``tau = t - t0`` formed first, in float64)."""
+        tau = _tau(as_array(t, "t", (None,), finite=False), t0, "t")
         Q = so3_exp(velocity.omega[None, :] * tau[:, None])
         return Q @ self.R, Q @ self.t + velocity.v[None, :] * tau[:, None]
 
@@ -319,9 +336,22 @@ class Pose:
             return f"Pose(R={self.R.tolist()}, t={self.t.tolist()})"
 
 
+def _tau(t: Array, t0: Any, name: str) -> Array:
+    """``t - t0`` (float64), checking that both are finite (errors name ``name`` / ``t0``)."""
+    try:
+        t0f = float(t0)
+    except (TypeError, ValueError):
+        raise ValueError(f"t0 must be a number (seconds), found {t0!r}") from None
+    if not np.isfinite(t0f):
+        raise ValueError(f"t0 must be finite, found {t0!r}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"{name} contains {int(np.count_nonzero(~np.isfinite(t)))} non-finite time(s)")
+    return t - t0f
+
+
 @dataclass(frozen=True)
 class Velocity:
-    """Constant angular and linear velocity of the camera about ``t0 = 0``.
+    """Constant angular and linear velocity of the camera about a reference time ``t0``.
 
     Attributes
     ----------
@@ -335,8 +365,8 @@ class Velocity:
     v: Array
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "omega", as_array(self.omega, "omega", (3,)))
-        object.__setattr__(self, "v", as_array(self.v, "v", (3,)))
+        object.__setattr__(self, "omega", frozen(as_array(self.omega, "omega", (3,)), self.omega))
+        object.__setattr__(self, "v", frozen(as_array(self.v, "v", (3,)), self.v))
 
     @classmethod
     def zero(cls) -> Velocity:

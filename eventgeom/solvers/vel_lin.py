@@ -1,4 +1,7 @@
-"""vel_lin: linear angular and linear velocity given the pose at ``t0 = 0``.
+"""vel_lin: linear angular and linear velocity given the pose at ``t0``.
+
+Times are absolute seconds; with ``tau = t - t0`` (``t0``: keyword, default ``obs.t0``) the
+constant-velocity model is ``R(tau) = exp([omega]x tau) R0``, ``t(tau) = exp([omega]x tau) t_0 + v tau``.
 
 First-order orthogonality ``n.R0 d + tau omega.((R0 d) x n) = 0`` over every slice gives
 ``omega`` (3 unknowns) by least squares; then the collinearity rows of every event at its own
@@ -30,9 +33,13 @@ from ..lines import Lines3D
 from ..observations import Observations
 from ._common import SolveInfo, check_problem
 
-__all__ = ["vel_lin", "MIN_LINES"]
+__all__ = ["vel_lin", "MIN_LINES", "T0_FAR"]
 
 MIN_LINES = 3
+
+#: ``t0`` may lie at most this many times the slices' time span away from the nearest slice time
+#: (an extrapolation over more windows than this is taken for a ``t0`` left unset on an absolute clock).
+T0_FAR = 100.0
 
 
 def _lstsq_svd(A: np.ndarray, b: np.ndarray, what: str) -> tuple[np.ndarray, float]:
@@ -57,29 +64,64 @@ def _lstsq(A: np.ndarray, b: np.ndarray, what: str) -> tuple[np.ndarray, float]:
     return x, cond
 
 
-def check_velocity_problem(lines: Any, obs: Any, pose: Any, solver: str) -> None:
+def check_velocity_problem(lines: Any, obs: Any, pose: Any, solver: str, t0: Any = None) -> float:
+    """Checks shared by the velocity solvers; returns the reference time ``t0`` (float, seconds).
+
+    Raises
+    ------
+    TypeError
+        Wrong argument types.
+    ValueError
+        A non-finite ``t0``, or ``t0`` farther than :data:`T0_FAR` slice-time spans from the data
+        (times on an absolute clock with ``t0`` left at 0?).
+    DegenerateError
+        Too few lines, all times equal to ``t0``, or fewer than 3 lines seen at ``tau != 0``.
+    """
     check_problem(lines, obs, solver=solver, min_lines=MIN_LINES)
     if not isinstance(pose, Pose):
         raise TypeError(f"{solver}: pose must be a Pose, found {type(pose).__name__}")
-    moving = obs.slice_line[obs.slice_time != 0]
-    if np.unique(moving).size < MIN_LINES:
+    if t0 is None:
+        t0 = obs.t0
+    try:
+        t0 = float(t0)
+    except (TypeError, ValueError):
+        raise ValueError(f"{solver}: t0 must be a number (absolute seconds), found {t0!r}") from None
+    if not np.isfinite(t0):
+        raise ValueError(f"{solver}: t0 must be finite, found {t0!r}")
+    tau = obs.slice_time - t0
+    span = float(np.ptp(obs.slice_time))
+    near = float(np.min(np.abs(tau)))
+    if span > 0 and near > T0_FAR * span:
+        raise ValueError(f"{solver}: t0 = {t0!r} s is {near:.6g} s from the nearest slice time but the slices span "
+                         f"only {span:.3g} s; times are absolute: pass t0 (or Observations(..., t0=...)) = the "
+                         "time of the given pose")
+    moving = np.unique(obs.slice_line[tau != 0])
+    if moving.size == 0 and np.all(obs.event_time == t0):
+        raise DegenerateError(f"{solver}: every slice and event time equals t0 = {t0!r} s: no line observed "
+                              "at a time other than t0, no motion to estimate (one window only?)")
+    if moving.size < MIN_LINES:
         raise DegenerateError(f"{solver} needs >= {MIN_LINES} distinct lines observed at a time "
-                              f"other than t0 = 0; found {np.unique(moving).size} (one window only?)")
+                              f"other than t0 = {t0!r} s; found {moving.size} (one window only?)")
+    return t0
 
 
-def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = False) -> Any:
-    """Linear (omega, v) from all windows, given the pose at ``t0 = 0``.
+def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = False, *,
+            t0: float | None = None) -> Any:
+    """Linear (omega, v) from all windows, given the pose at ``t0``.
 
     Parameters
     ----------
     lines : Lines3D
     obs : Observations
-        All windows; slice and event times in seconds from ``t0``.
+        All windows; slice and event times in absolute seconds.
     pose : Pose
         World-to-camera pose at ``t0``.
     return_info : bool
         Also return a :class:`~eventgeom.solvers.SolveInfo` (condition = the worse of the two
         least-squares condition numbers).
+    t0 : float, optional
+        Reference time (absolute seconds) of ``pose`` and of the constant-velocity model;
+        default ``obs.t0``. The solver works with ``tau = t - t0``.
 
     Returns
     -------
@@ -88,13 +130,15 @@ def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = F
 
     Raises
     ------
+    ValueError
+        A non-finite ``t0`` or one far from every slice time (see :func:`check_velocity_problem`).
     DegenerateError
-        Below the minimal data of the module docstring.
+        Below the minimal data of the module docstring, or all times equal to ``t0``.
     """
-    check_velocity_problem(lines, obs, pose, "vel_lin")
-    A, b = omega_rows(lines, obs, pose)
+    t0 = check_velocity_problem(lines, obs, pose, "vel_lin", t0)
+    A, b = omega_rows(lines, obs, pose, t0)
     omega, c1 = _lstsq_svd(A, b, "angular-velocity")
-    A, b = v_rows(lines, obs, pose, omega)
+    A, b = v_rows(lines, obs, pose, omega, t0)
     v, c2 = _lstsq(A, b, "linear-velocity")
     sol = [Velocity(omega, v)]
     if return_info:

@@ -1,6 +1,7 @@
 """vel_opt: nonlinear least-squares (omega, v) on the collinearity of every event at its own time.
 
-Residual of event ``e`` at time ``tau``: its distance to the line's image at ``tau``,
+Times are absolute seconds; ``tau = t - t0`` with ``t0`` a keyword (default ``obs.t0``), the time
+of the given pose. Residual of event ``e`` at ``tau``: its distance to the line's image at ``tau``,
 ``r_e = h . l / |l_xy|`` with ``l = Q m_c0 + tau v x (Q a0)``, ``Q = exp([omega]x tau)``,
 ``a0 = R0 d``, ``m_c0 = R0 m + [t0]x R0 d`` (exact constant-velocity model, no linearisation).
 Minimised with :func:`scipy.optimize.least_squares` (Levenberg-Marquardt) and the analytic
@@ -35,14 +36,15 @@ __all__ = ["vel_opt"]
 
 
 def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None = None,
-            return_info: bool = False, max_nfev: int = 100, residual: str = "distance") -> Any:
+            return_info: bool = False, max_nfev: int = 100, residual: str = "distance", *,
+            t0: float | None = None) -> Any:
     """Refine (omega, v) on every event's point-to-line distance at its own timestamp.
 
     Parameters
     ----------
     lines : Lines3D
     obs : Observations
-        All windows; ``event_time`` is used per event.
+        All windows; ``event_time`` (absolute seconds) is used per event.
     pose : Pose
         World-to-camera pose at ``t0``.
     init : Velocity, optional
@@ -53,6 +55,8 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
         ``"distance"`` (default): each event's point-to-line distance, the maximum-likelihood
         residual under pixel noise. ``"algebraic"``: ``h . l`` as the reference does (its lines
         unnormalised, so each line weighs by its scale); less accurate, kept for fidelity.
+    t0 : float, optional
+        Reference time (absolute seconds) of ``pose``, ``init`` and the result; default ``obs.t0``.
 
     Returns
     -------
@@ -61,15 +65,17 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
 
     Raises
     ------
+    ValueError
+        A non-finite ``t0`` or one far from every slice time.
     DegenerateError
-        Below the minimal data (module docstring).
+        Below the minimal data (module docstring), or all times equal to ``t0``.
     """
-    check_velocity_problem(lines, obs, pose, "vel_opt")
+    t0 = check_velocity_problem(lines, obs, pose, "vel_opt", t0)
     if residual not in ("distance", "algebraic"):
         raise ValueError(f"vel_opt: residual must be 'distance' or 'algebraic', found {residual!r}")
     geometric = residual == "distance"
     if init is None:
-        init = vel_lin(lines, obs, pose)[0]
+        init = vel_lin(lines, obs, pose, t0=t0)[0]
     elif not isinstance(init, Velocity):
         raise TypeError(f"vel_opt: init must be a Velocity or None, found {type(init).__name__}")
     d = lines.d[obs.slice_line]
@@ -77,8 +83,8 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
     a0 = d @ pose.R.T
     m0 = m @ pose.R.T + np.cross(pose.t, a0)
 
-    args = (np.ascontiguousarray(a0), np.ascontiguousarray(m0), obs.event_slice, obs.event_bearing,
-            obs.event_time)
+    tau = obs.event_time - t0  # absolute times minus t0, once, in float64, before any product
+    args = (np.ascontiguousarray(a0), np.ascontiguousarray(m0), obs.event_slice, obs.event_bearing, tau)
     cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def state(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
