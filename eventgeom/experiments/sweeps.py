@@ -822,7 +822,9 @@ def main_sweep(args: argparse.Namespace) -> int:
         names = [n for n in EXTRA_SWEEPS if n.startswith("degeneracy")]
     else:
         names = [args.name]
-    out = Path(args.out)
+    from ..cli import UserError, check_writable_dir
+
+    out = Path(check_writable_dir(args.out, "--out"))  # before any trial runs
     frames = {}
     for n in names:
         sw = _get_sweep(n)
@@ -830,8 +832,7 @@ def main_sweep(args: argparse.Namespace) -> int:
             try:
                 df = load_results(out, n)
             except FileNotFoundError as exc:
-                print(f"error: {exc}")
-                return 2
+                raise UserError(f"--redraw: {exc}") from None
         else:
             trials = args.trials if (args.trials is not None and n in MAIN_SWEEPS) else None
             if args.trials is not None and n not in MAIN_SWEEPS:
@@ -906,13 +907,25 @@ def register_cli(subparsers: Any) -> argparse.ArgumentParser:
                    choices=list(MAIN_SWEEPS) + ["all", "degeneracy", "runtime"] + list(EXTRA_SWEEPS),
                    help="a sweep; 'degeneracy' (its three studies); 'runtime' (time per call); 'all' "
                         "(every sweep, the stability and degeneracy studies, then the runtime table)")
-    p.add_argument("--trials", type=int, default=None,
+    from ..cli import nonnegative_int, positive_int
+
+    def _jobs(text: str) -> int:
+        """``--jobs``: a non-zero integer (joblib's convention, -1 all cores)."""
+        try:
+            n = int(text)
+        except ValueError:
+            n = 0
+        if n == 0:
+            raise argparse.ArgumentTypeError(f"expected a non-zero integer (-1: all cores), found {text!r}")
+        return n
+
+    p.add_argument("--trials", type=positive_int, default=None,
                    help="trials per setting (default 1000, fewer under EVENTGEOM_FAST=1)")
-    p.add_argument("--out", default="results", help="output folder (default results/)")
+    p.add_argument("--out", default="results", help="output folder (default results/; checked writable first)")
     p.add_argument("--backend", choices=["joblib", "dask", "serial"], default="joblib")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address for --backend dask")
-    p.add_argument("--jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--jobs", type=_jobs, default=-1, help="joblib workers (-1: all cores; not 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0)
     p.add_argument("--redraw", action="store_true", help="only redraw figures from the cached CSVs")
     p.add_argument("--force", action="store_true", help="rerun even if a matching cache exists")
     p.add_argument("--no-runtime", dest="runtime", action="store_false",

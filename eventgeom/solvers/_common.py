@@ -13,10 +13,7 @@ residual: candidates are ranked by it, never by ground truth.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from dataclasses import dataclass, field
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -35,34 +32,31 @@ __all__ = ["SolveInfo", "check_problem", "translation_lsq", "translations_lsq", 
 Array = NDArray[np.float64]
 
 
-def _lazy_import(name: str) -> ModuleType:
-    """Import ``name`` on first attribute access (``importlib.util.LazyLoader``): the compiled
-    kernels pull in numba, which ``import eventgeom.solvers`` should not pay for until a solver
-    runs (DESIGN.md: numpy/scipy only at import time)."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.find_spec(name)
-    assert spec is not None and spec.loader is not None
-    spec.loader = importlib.util.LazyLoader(spec.loader)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+class _LazyKernels:
+    """Stand-in for :mod:`eventgeom.solvers._kernels`, imported on first attribute access through
+    :func:`eventgeom.solvers._loader.kernels` (which sets up numba's cache): the compiled kernels pull
+    in numba, which ``import eventgeom.solvers`` should not pay for until a solver runs (DESIGN.md:
+    numpy/scipy only at import time). Each attribute is fetched once, then read as a plain attribute."""
+
+    def __getattr__(self, name: str) -> Any:
+        from ._loader import kernels
+
+        value = getattr(kernels(), name)
+        setattr(self, name, value)
+        return value
 
 
 #: The compiled inner loops (:mod:`eventgeom.solvers._kernels`), imported on first use.
-_kernels = _lazy_import("eventgeom.solvers._kernels")
+_kernels: Any = _LazyKernels()
 
 
 def kernels_cached() -> bool:
-    """Whether numba's on-disk cache of the solvers' kernels exists (else the first solve compiles
-    them, about 30 s on this project's 2-core machine). Looks for the cache index files beside the
-    sources (numba's first choice; an install whose package folder is read-only caches in the user
-    cache folder instead, which this does not see), without importing numba."""
-    from pathlib import Path
+    """Whether numba's on-disk cache of the solvers' kernels exists where this process caches them
+    (beside the sources, or the per-user folder of a read-only install: :mod:`._loader`); else the
+    first solve compiles them, about 30 s. Does not import numba."""
+    from ._loader import kernels_cached as cached
 
-    cache = Path(__file__).resolve().parent / "__pycache__"
-    return cache.is_dir() and any(cache.glob("_kernels.abs_lin_solve-*.nbi"))
+    return cached()
 
 #: Default weight of the orthogonality rows beside the per-event distances in the pose cost.
 #: The normals are fitted from the same events, so the distances alone are the maximum-likelihood
