@@ -28,7 +28,7 @@ import numpy as np
 
 from eventgeom.io import EventArray, FormatError, read_events, write_events
 
-TARGET = 2e6  # events per second (issue 5)
+TARGET = 2e6  # events per second
 
 
 def synthetic_events(rng: np.random.Generator, n: int) -> EventArray:

@@ -1,4 +1,4 @@
-"""Speed of the event renderer (``eventgeom.render``): wall time per simulated second, and 60 s.
+"""Speed of the event renderer (``eventgeom.realdata.render``): wall time per simulated second, and 60 s.
 
 Renders one-second windows of ``ecd_shapes_rotation`` at different motion speeds (by default
 the slowest, the median, the 90th-percentile and the fastest second by ground-truth rotation
@@ -9,10 +9,10 @@ sequence (the steps are adaptive, so the cost follows the speed, not the duratio
 measured time of writing that many events. Everything it makes is *rendered events along the
 real trajectory*, never real events.
 
-Target (issue 5): the whole 60 s in under 20 minutes on this 2-core shared machine.
+Target: the whole 60 s in under 20 minutes.
 
 ``--full`` also renders the whole sequence once in memory (no file) and reports its wall time.
-The texture is built once (or loaded from the cache, ``eventgeom.render.cached_texture``) and
+The texture is built once (or loaded from the cache, ``eventgeom.realdata.render.cached_texture``) and
 not timed.
 
 Usage::
@@ -32,9 +32,9 @@ import numpy as np
 
 from eventgeom.io import load_ecd, write_events
 from eventgeom.paths import DataNotFoundError
-from eventgeom.render import LABEL, RenderParams, cached_texture, render_events, smooth_trajectory
-from eventgeom.render import _step_times as step_times_of
-from eventgeom.wallmap import load_map
+from eventgeom.realdata.render import LABEL, RenderParams, cached_texture, render_events, render_trajectory
+from eventgeom.realdata.render.run import _step_times as step_times_of
+from eventgeom.realdata.wallmap import load_map
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     plane = load_map()
     params = RenderParams()
     tex = cached_texture(rec, plane)
-    traj = smooth_trajectory(rec.trajectory, params.pose_smoothing)
+    traj = render_trajectory(rec, plane, params)
     n, d = plane.plane_n, plane.plane_d
     lo, hi = rec.trajectory.time_range
     print(f"{LABEL} (not real events); default RenderParams, max displacement "

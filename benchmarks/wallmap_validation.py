@@ -1,17 +1,17 @@
-"""Validation of the wall map of ``ecd_shapes_rotation`` beside the issue's targets (issue 5, part 2).
+"""Validation of the wall map of ``ecd_shapes_rotation`` beside its targets.
 
 Prints one row per map variant: the committed map, a fresh build with the defaults, the previous
 defaults (detections merged only within 4 mm: some edges split into two copies), looser
 consistency (``min_ratio=0.1``: more copies), the variants without the camera offset (plain ground
 truth), with sub-pixel edge localisation, with longer
 segments (``end_quantile=0.8``), with the final fit to the real events (circular: an upper bound of
-what any line placement can reach on this metric, not a map to use), and the crude baseline of the
-issue (segments of four slow frames lifted onto the plane, no merging). Then diagnostics of the
-event metric's floor: the same maps scored at the locally smoothed ground truth (the
+what any line placement can reach on this metric, not a map to use), and the crude baseline
+(segments of four slow frames lifted onto the plane, no merging). Then diagnostics of the
+event metric's floor: the same maps scored at the Gaussian-smoothed ground truth (the
 motion-capture jitter of the first 0.5 s), and the events that no edge can explain (> 8 px from
 every map segment; isolated events without a neighbour within 3 px and 10 ms).
 Columns: number of segments, pairs of segments that look like two copies of one edge
-(:func:`eventgeom.wallmap.duplicate_pairs`; the issue asks for one segment per edge, and copies
+(:func:`eventgeom.realdata.wallmap.duplicate_pairs`; one segment per edge is wanted, and copies
 lower the event distances artificially), held-out frames median (px), real events median (px)
 and fraction within 2 px, build time (s). Targets: held-out <= 0.80 px, events <= 0.45 px and >= 92 %.
 
@@ -29,17 +29,18 @@ import time
 
 import numpy as np
 
-from eventgeom import wallmap as wm
 from eventgeom.paths import DataNotFoundError, dataset_dir
+from eventgeom.realdata import wallmap as wm
+from eventgeom.realdata.wallmap import _geom
 
 
 def crude_map(rec, n_frames: int = 4) -> wm.WallMap:  # noqa: ANN001
-    """The issue's crude baseline: every LSD segment of ``n_frames`` slow build frames lifted onto
+    """The crude baseline: every LSD segment of ``n_frames`` slow build frames lifted onto
     the plane (plain ground truth), no merging."""
     build, _ = wm.default_split(rec)
     frames = build[np.linspace(0, build.size - 1, n_frames).round().astype(int)]
-    det = wm.detect_segments(rec, build, min_length=wm.BUILD_DEFAULTS["min_length_px"],
-                             log_eps=wm.BUILD_DEFAULTS["log_eps"])
+    det = wm.detect_segments(rec, build, min_length=wm.DETECTION["min_length_px"],
+                             log_eps=wm.DETECTION["log_eps"])
     n, d = wm.estimate_wall_plane(rec, det=det)
     sel = det.select(np.isin(det.frame, frames))
     seg = wm.lift_segments(rec, sel, n, d)
@@ -87,15 +88,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<32}{len(m):>6}{len(wm.duplicate_pairs(m)):>7}{v['held_out_median_px']:>13.3f}{v['events_median_px']:>11.3f}"
               f"{100 * v['events_within_2px']:>8.1f}%{dt:>9.1f}{off:>20}")
     print()
-    print("diagnostics of the event metric (same maps; smoothed GT: smoothed_poses_at half-window)")
-    print(f"{'map':<32}{'plain GT':>16}{'smoothed 50 ms':>16}{'smoothed 100 ms':>16}")
+    print("diagnostics of the event metric (same maps; smoothed GT: Trajectory.smoothed, Gaussian sigma)")
+    print(f"{'map':<32}{'plain GT':>16}{'smoothed 10 ms':>16}{'smoothed 20 ms':>16}")
     for name, m, _ in rows:
         cells = []
-        for sm in (None, 0.05, 0.1):
+        for sm in (None, 0.01, 0.02):
             v = wm.validate_map(rec, m, held_out_frames=[], pose_smoothing=sm)
             cells.append(f"{v['events_median_px']:.3f}/{100 * v['events_within_2px']:.1f}%")
         print(f"{name:<32}" + "".join(f"{c:>16}" for c in cells))
-    near, _ = wm.event_distances(wm.with_camera_offset(rec, rows[0][1].camera_offset), rows[0][1])
+    near, _ = wm.event_distances(rec.with_camera_offset(rows[0][1].camera_offset), rows[0][1])
     ev = rec.events
     from scipy.spatial import cKDTree
 
@@ -107,13 +108,13 @@ def main(argv: list[str] | None = None) -> int:
           f"3 px and 10 ms): {100 * np.mean(iso):.1f}%")
     # idea: do ON and OFF events sit on either side of the edge line (gradient peak)?
     cm = rows[0][1]
-    recc = wm.with_camera_offset(rec, cm.camera_offset)
+    recc = rec.with_camera_offset(cm.camera_offset)
     near, D = wm.event_distances(recc, cm)
     k = np.argmin(np.where(np.isnan(D), np.inf, D), axis=1)
     uv = rec.camera.undistort_pixels(np.stack([np.asarray(ev.x, float), np.asarray(ev.y, float)], 1))
     R, t = recc.trajectory.poses_at(np.clip(np.asarray(ev.t, float), *rec.trajectory.time_range))
     pe = wm.project_points(rec.camera.K, R, t, cm.segments[k])
-    sd = wm._point_line_dist(uv, pe[:, 0], pe[:, 1])  # + = left of LSD's direction (one fixed side)
+    sd = _geom.point_line_dist(uv, pe[:, 0], pe[:, 1])  # + = left of LSD's direction (one fixed side)
     pol = np.asarray(ev.p)
     on, off = (near < 2) & (pol == 1), (near < 2) & (pol == 0)
     print(f"signed distance to the nearest edge line (events within 2 px; + = one fixed side of the "

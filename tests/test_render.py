@@ -1,4 +1,4 @@
-"""Tests of the event renderer (``eventgeom.render``) on synthetic textures with known motion.
+"""Tests of the event renderer (``eventgeom.realdata.render``) on synthetic textures with known motion.
 
 Geometry of the synthetic scenes: the wall is the world plane ``z = 1`` (``n = (0, 0, 1)``,
 ``d = 1``), texture axes along world x and y; the camera looks along +z with ``R = I`` and its
@@ -16,7 +16,7 @@ import pytest
 
 from eventgeom import PinholeCamera
 from eventgeom.io import EventArray, Trajectory, read_events, write_events
-from eventgeom.render import (
+from eventgeom.realdata.render import (
     LABEL,
     EventRenderer,
     PlaneTexture,
@@ -24,7 +24,6 @@ from eventgeom.render import (
     compare_streams,
     render_events,
     render_trajectory,
-    smooth_trajectory,
     step_times,
 )
 
@@ -227,22 +226,6 @@ def test_bad_inputs():
         r.advance([0.0], np.eye(3)[None], np.zeros((1, 3)))
 
 
-def test_smooth_trajectory_removes_jitter_keeps_constant_motion():
-    rec = translating_rec(-0.8, 1.0, 1.0)
-    traj = rec.trajectory
-    ts = traj.times
-    pos = traj.positions
-    pos[100, 1] += 0.01  # one 1 cm spike
-    jit = Trajectory(ts, pos, traj.quats_xyzw)
-    sm = smooth_trajectory(jit, 0.01)
-    # constant velocity is kept (away from the ends, where the window is one-sided)
-    inner = (ts > 0.05) & (ts < 0.95) & (np.abs(ts - ts[100]) > 0.05)
-    np.testing.assert_allclose(sm.positions[inner, 0], pos[inner, 0], atol=1e-9)
-    # the spike shrinks by the Gaussian's peak weight (5 ms / (sqrt(2 pi) 10 ms) ~ 0.2)
-    assert abs(sm.positions[100, 1]) < 0.25 * 0.01
-    assert smooth_trajectory(jit, 0.0) is jit
-
-
 def test_compare_streams():
     rng = np.random.default_rng(11)
     n = 5000
@@ -274,8 +257,8 @@ def test_real_slice_statistics():
     except DataNotFoundError as e:
         pytest.skip(str(e))
     from eventgeom.io import load_ecd
-    from eventgeom.render import cached_texture
-    from eventgeom.wallmap import load_map
+    from eventgeom.realdata.render import cached_texture
+    from eventgeom.realdata.wallmap import load_map
 
     rec = load_ecd()
     wmap = load_map()
@@ -305,6 +288,10 @@ def test_render_trajectory_applies_the_maps_camera_offset():
     b = render_events(rec, wmap, 0.0, 1.0, RenderParams(shot_noise_rate=0.0), rng=0, progress=False, texture=tex)
     # t_cw -> t_cw - offset moves the camera centre by +1 cm along x: the edge passes 10 ms earlier
     assert np.median(b.t) == pytest.approx(np.median(a.t) - 0.01, abs=2e-3)
+    # a recording whose trajectory already has the offset renders the same poses from a plain plane
+    rec_off = SimpleNamespace(**{**vars(rec), "trajectory": rec.trajectory.with_camera_offset([0.01, 0.0, 0.0])})
+    R2, t2 = render_trajectory(rec_off, PLANE, p).poses_at(ts)
+    np.testing.assert_allclose(t2, t1, atol=1e-15)
 
 
 def test_figures_carry_the_label():
@@ -313,7 +300,7 @@ def test_figures_carry_the_label():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from eventgeom.render import comparison_figure, event_frame_figure, sequence_figure, texture_figure
+    from eventgeom.realdata.render import comparison_figure, event_frame_figure, sequence_figure, texture_figure
 
     rec = translating_rec(-0.8, 1.0, 1.0)
     rec.events = EventArray.empty()

@@ -214,3 +214,65 @@ def test_real_groundtruth_is_camera_to_world():
     R = Rotation.from_quat(traj.quats_xyzw[::50]).as_matrix()
     wrong = -np.einsum("nji,nj->ni", R, traj.positions[::50])  # -R' p
     assert np.ptp(wrong, axis=0).max() > 1.0
+
+
+# ------------------------------------------------------------------------- offset, smoothing, speed
+def translating(T: float = 1.0, rate: float = 200.0) -> Trajectory:
+    """Camera translating along +x at 1 m/s, no rotation."""
+    ts = np.linspace(0.0, T, int(round(T * rate)) + 1)
+    pos = np.column_stack([-0.8 + ts, np.zeros_like(ts), np.zeros_like(ts)])
+    return Trajectory(ts, pos, np.tile([0.0, 0.0, 0.0, 1.0], (ts.size, 1)))
+
+
+def test_smoothed_removes_jitter_keeps_constant_motion():
+    traj = translating()
+    ts = traj.times
+    pos = traj.positions
+    pos[100, 1] += 0.01  # one 1 cm spike
+    jit = Trajectory(ts, pos, traj.quats_xyzw, camera_offset=[0.0, 0.0, 0.02])
+    sm = jit.smoothed(0.01)
+    # constant velocity is kept (away from the ends, where the window is one-sided)
+    inner = (ts > 0.05) & (ts < 0.95) & (np.abs(ts - ts[100]) > 0.05)
+    np.testing.assert_allclose(sm.positions[inner, 0], pos[inner, 0], atol=1e-9)
+    # the spike shrinks by the Gaussian's peak weight (5 ms / (sqrt(2 pi) 10 ms) ~ 0.2)
+    assert abs(sm.positions[100, 1]) < 0.25 * 0.01
+    np.testing.assert_array_equal(sm.camera_offset, [0.0, 0.0, 0.02])
+    assert jit.smoothed(0.0) is jit
+    with pytest.raises(ValueError, match="sigma"):
+        jit.smoothed(-1.0)
+
+
+def test_camera_offset_moves_the_optical_centre():
+    rng = np.random.default_rng(21)
+    traj, _, _ = constant_velocity_trajectory(rng)
+    delta = np.array([0.01, -0.02, 0.03])
+    off = traj.with_camera_offset(delta)
+    ts = np.linspace(0.1, 0.4, 7)
+    R0, t0 = traj.poses_at(ts)
+    R1, t1 = off.poses_at(ts)
+    np.testing.assert_array_equal(R1, R0)
+    np.testing.assert_allclose(t1, t0 - delta, atol=1e-15)
+    # camera centres: p + R_wc delta, consistent with the world-to-camera poses
+    R_wc, p = off.camera_to_world_at(ts)
+    np.testing.assert_allclose(p, -np.einsum("nji,nj->ni", R1, t1), atol=1e-12)
+    # velocities stay those of the moved centre: dt/dtau = [omega]x t + v holds for the offset poses
+    w0, v0 = traj.velocities_at(ts)
+    w1, v1 = off.velocities_at(ts)
+    np.testing.assert_allclose(w1, w0, atol=1e-12)
+    np.testing.assert_allclose(v1, v0 + np.cross(w0, delta), atol=1e-5)  # the local fit is exact up to O(tau^2)
+    assert off.with_camera_offset(delta) is off
+    np.testing.assert_allclose(off.with_camera_offset(np.zeros(3)).poses_at(ts)[1], t0, atol=1e-15)
+    with pytest.raises(ValueError, match="offset"):
+        traj.with_camera_offset([1.0, 2.0])
+
+
+def test_angular_speed_and_jitter():
+    rng = np.random.default_rng(22)
+    traj, _, _ = constant_velocity_trajectory(rng)
+    ts = np.linspace(0.05, 0.45, 9)
+    # constant rotation rate |OMEGA|: the central difference is exact on it
+    np.testing.assert_allclose(traj.angular_speed_deg(ts), np.degrees(np.linalg.norm(OMEGA)), rtol=1e-9)
+    # a constant-velocity rotation has no jitter; a 0.5 deg kick on one sample shows up as ~0.5 deg
+    assert np.all(traj.jitter_deg(ts) < 1e-6)
+    jit, _, _ = constant_velocity_trajectory(np.random.default_rng(22), rot_jitter_deg=0.5)
+    assert np.median(jit.jitter_deg(ts)) > 0.3

@@ -35,6 +35,7 @@ of up to about 1 degree in the ECD ground truth) that plain finite differences w
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any
 
@@ -145,7 +146,9 @@ class Trajectory:
         offset = as_array(offset, "offset", (3,))
         if np.array_equal(offset, self._offset):
             return self
-        return Trajectory(self._times, self._positions, self._quats, offset)
+        out = copy.copy(self)  # the same samples, interpolators and all (read-only), another offset
+        out._offset = offset.copy()
+        return out
 
     def smoothed(self, sigma: float) -> Trajectory:
         """The samples smoothed by a Gaussian of ``sigma`` seconds (camera offset kept).
