@@ -6,6 +6,7 @@ import argparse
 import hashlib
 import http.server
 import io
+import json
 import threading
 import zipfile
 from collections.abc import Iterator
@@ -16,7 +17,15 @@ import pytest
 
 from eventgeom.io import read_calib, read_events
 from eventgeom.realdata import datasets
-from eventgeom.realdata.datasets import SEQUENCES, ChecksumError, DownloadError, OfflineError, fetch
+from eventgeom.realdata.datasets import (
+    MARKER,
+    SEQUENCES,
+    ChecksumError,
+    DownloadError,
+    OfflineError,
+    fetch,
+    fetched_sequence_dir,
+)
 
 
 def _archive(seed: int, top: str = "") -> bytes:
@@ -105,8 +114,10 @@ def test_table_has_the_planar_sequences() -> None:
 def test_download_verify_unpack(tmp_path: Path, served: _Server) -> None:
     sha = hashlib.sha256(served.payload).hexdigest()
     msgs: list[str] = []
+    assert fetched_sequence_dir("demo", tmp_path) is None
     out = fetch("demo", tmp_path, url=served.url, sha256=sha, progress=False, log=_quiet(msgs))
-    assert out == tmp_path / "ecd_demo"
+    assert out == tmp_path / "ecd_demo" == fetched_sequence_dir("demo", tmp_path)
+    assert json.loads((out / MARKER).read_text())["sha256"] == sha
     ev = read_events(out / "events.txt", width=240, height=180)
     assert len(ev) == 2000
     assert read_calib(out / "calib.txt").width == 240
@@ -179,6 +190,18 @@ def test_not_a_sequence(tmp_path: Path) -> None:
         fetch("other", tmp_path / "data", url=src.as_uri(), progress=False, log=_quiet([]))
 
 
+def test_existing_folder_not_made_by_fetch(tmp_path: Path, served: _Server) -> None:
+    """An excerpt already at ecd_<name>/ is neither taken for the full sequence nor overwritten."""
+    excerpt = tmp_path / "ecd_demo"
+    excerpt.mkdir()
+    (excerpt / "events.txt").write_text("0.0 1 2 1\n")
+    with pytest.raises(DownloadError, match="not made by 'data fetch'"):
+        fetch("demo", tmp_path, url=served.url, progress=False, log=_quiet([]))
+    assert (excerpt / "events.txt").read_text() == "0.0 1 2 1\n" and fetched_sequence_dir("demo", tmp_path) is None
+    out = fetch("demo", tmp_path, url=served.url, force=True, progress=False, log=_quiet([]))
+    assert len(read_events(out / "events.txt")) == 2000
+
+
 def test_unknown_name() -> None:
     with pytest.raises(ValueError, match="unknown sequence 'nope'"):
         fetch("nope")
@@ -210,4 +233,4 @@ def test_cli_fetch_and_list(tmp_path: Path, served: _Server, capsys: pytest.Capt
     args = _parser().parse_args(["data", "list", "--dest", str(tmp_path)])
     assert args.func(args) == 0
     rows = {line.split()[0]: line.split()[1] for line in capsys.readouterr().out.splitlines()}
-    assert rows["shapes_6dof"] == "present" and rows["poster_6dof"] == "-"
+    assert rows["shapes_6dof"] == "fetched" and rows["poster_6dof"] == "-"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import http.client
+import json
 import shutil
 import sys
 import urllib.error
@@ -25,13 +26,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Sequence", "SEQUENCES", "BASE_URL", "DownloadError", "OfflineError", "ChecksumError", "fetch",
-           "sequence_dir", "register_cli"]
+__all__ = ["Sequence", "SEQUENCES", "BASE_URL", "MARKER", "DownloadError", "OfflineError", "ChecksumError", "fetch",
+           "sequence_dir", "fetched_sequence_dir", "register_cli"]
 
 #: Where the Event-Camera Dataset (Mueggler et al., IJRR 2017) keeps its sequence archives.
 BASE_URL = "https://rpg.ifi.uzh.ch/datasets/davis/"
 _CHUNK = 1 << 20
 _REQUIRED = ("events.txt", "calib.txt")
+#: Written into ``ecd_<name>/`` after a complete, verified fetch (JSON: url, size, sha256, how verified).
+MARKER = ".eventgeom-fetch.json"
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,16 @@ def sequence_dir(name: str, dest: str | Path | None = None) -> Path:
     from ..paths import data_dir
 
     return (Path(dest) if dest is not None else data_dir()) / f"ecd_{name}"
+
+
+def fetched_sequence_dir(name: str, dest: str | Path | None = None) -> Path | None:
+    """The folder of a complete sequence fetched by :func:`fetch`, or None.
+
+    A folder ``ecd_<name>/`` that :func:`fetch` did not make (such as a shipped excerpt of a
+    sequence) does not count: callers fall back to what they have and say so.
+    """
+    d = sequence_dir(name, dest)
+    return d if (d / MARKER).is_file() and (d / "events.txt").is_file() else None
 
 
 # ---------------------------------------------------------------------------------- download
@@ -232,7 +245,8 @@ def fetch(name: str, dest: str | Path | None = None, *, url: str | None = None, 
     url, sha256, size : optional
         Override the table's archive address, SHA-256 (hex) and size in bytes.
     force : bool
-        Download again even if ``ecd_<name>/events.txt`` exists.
+        Download again even if the sequence was fetched, and replace an ``ecd_<name>/`` folder that
+        :func:`fetch` did not make (without it, such a folder is an error, never overwritten).
     keep_archive : bool
         Keep ``ecd_<name>.zip`` beside the folder (default: removed after unpacking).
     progress : bool
@@ -256,7 +270,8 @@ def fetch(name: str, dest: str | Path | None = None, *, url: str | None = None, 
     ChecksumError
         SHA-256 or size mismatch, or a corrupt archive; the downloaded file is removed.
     DownloadError
-        Any other failure (HTTP error, archive without ``events.txt``/``calib.txt``).
+        Any other failure (HTTP error, archive without ``events.txt``/``calib.txt``, a folder
+        ``ecd_<name>/`` not made by :func:`fetch` already there).
     """
     say = log if log is not None else (lambda msg: print(msg, file=sys.stderr))
     if name not in SEQUENCES and url is None:
@@ -266,9 +281,12 @@ def fetch(name: str, dest: str | Path | None = None, *, url: str | None = None, 
     sha = (sha256 if sha256 is not None else seq.sha256 if url == seq.url else None)
     want = (size if size is not None else seq.size if url == seq.url else None)
     target = sequence_dir(name, dest)
-    if (target / "events.txt").is_file() and not force:
+    if not force and fetched_sequence_dir(name, dest) is not None:
         say(f"{name}: already present at {target} (use --force to download again)")
         return target
+    if not force and target.exists():
+        raise DownloadError(f"{target} exists but was not made by 'data fetch' (an excerpt or a copy?); "
+                            "choose another --dest, or --force to replace it")
     target.parent.mkdir(parents=True, exist_ok=True)
     archive = target.with_name(f"ecd_{name}.zip")
     part = archive.with_name(archive.name + ".part")
@@ -294,6 +312,9 @@ def fetch(name: str, dest: str | Path | None = None, *, url: str | None = None, 
     except DownloadError:
         archive.unlink(missing_ok=True)  # a bad archive would fail the same way next time
         raise
+    how = "sha256" if sha is not None else "size and zip CRC-32"
+    (target / MARKER).write_text(json.dumps({"name": name, "url": url, "size": got, "sha256": sha,
+                                             "verified_by": how}, indent=1) + "\n")
     if not keep_archive:
         archive.unlink()
     say(f"{name}: unpacked into {target}")
@@ -319,7 +340,8 @@ def _run_fetch(args: Any) -> int:
 def _run_list(args: Any) -> int:
     for seq in SEQUENCES.values():
         where = sequence_dir(seq.name, args.dest)
-        have = "present" if (where / "events.txt").is_file() else "-"
+        have = ("fetched" if fetched_sequence_dir(seq.name, args.dest) is not None
+                else "other" if (where / "events.txt").is_file() else "-")
         check = f"sha256 {seq.sha256[:12]}..." if seq.sha256 else "size + zip CRC"
         print(f"{seq.name:<22} {have:<8} {check:<22} {seq.url}")
     return 0
@@ -340,6 +362,6 @@ def register_cli(subparsers: Any) -> None:
     f.add_argument("--timeout", type=float, default=30.0, help="seconds per network operation")
     f.add_argument("--no-progress", action="store_true")
     f.set_defaults(func=_run_fetch)
-    ls = sub.add_parser("list", help="known sequences, whether present, how each is verified")
+    ls = sub.add_parser("list", help="known sequences: fetched, other (a folder not made by fetch) or absent")
     ls.add_argument("--dest", default=None, help="folder holding ecd_<name>/ (default: eventgeom.data_dir())")
     ls.set_defaults(func=_run_list)
