@@ -61,7 +61,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     # helpers
-    "vec3", "mat3", "skew", "cross", "dot", "vec", "kron", "rotation", "symbolic_rotation",
+    "vec3", "mat3", "skew", "cross", "dot", "vec", "kron", "cayley_unnormalised", "rotation", "symbolic_rotation",
     "INVERSE_SCALES", "ROTATIONS",
     "so3_exp_rodrigues", "so3_exp_series", "is_zero", "reduce_zero", "lambdify_batched",
     # derivations
@@ -122,6 +122,15 @@ def kron(a: Matrix, b: Matrix) -> Matrix:
     return sp.kronecker_product(a, b)
 
 
+def cayley_unnormalised(s: Matrix | Sequence[Expr]) -> Matrix:
+    """``R~(s) = (1 - s's) I + 2 [s]x + 2 s s'`` (3 x 3), so that ``R = R~(s) / (1 + s's)``.
+
+    ``s`` : the three Cayley parameters (any SymPy expressions, a column or a sequence).
+    """
+    s = sp.Matrix(s)
+    return (1 - dot(s, s)) * sp.eye(3) + 2 * skew(s) + 2 * s * s.T
+
+
 def rotation(kind: str, name: str = "s") -> tuple[Matrix, Expr]:
     """A fully symbolic rotation as ``(R~, c)`` with ``R = R~ / c``.
 
@@ -142,8 +151,7 @@ def rotation(kind: str, name: str = "s") -> tuple[Matrix, Expr]:
     """
     if kind == "cayley":
         s = vec3(name)
-        ss = dot(s, s)
-        return (1 - ss) * sp.eye(3) + 2 * skew(s) + 2 * s * s.T, 1 + ss
+        return cayley_unnormalised(s), 1 + dot(s, s)
     if kind == "quaternion":
         w = sp.Symbol(f"{name}_0", real=True)
         q = vec3(name)

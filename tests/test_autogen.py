@@ -8,10 +8,13 @@ import sympy as sp
 from sympy.polys.matrices import DomainMatrix
 
 from derivations.autogen import GeneratorOptions, GeneratorResult, modp, run
-from derivations.autogen.basis import grevlex_key, monomials_upto, quotient_basis
+from derivations.autogen.basis import quotient_basis
+from derivations.autogen.monomials import grevlex_key, monomials_upto
 from derivations.autogen.zp import groebner, instantiate
+from derivations.constraints import cayley_unnormalised
 from derivations.problems import PROBLEMS, get_problem
 from derivations.problems import abs_pol as P
+from derivations.problems import abs_pol_minimal as PM
 
 PRIME = 30097
 
@@ -67,7 +70,7 @@ def test_a_vector_reproduces_constraint():
     n = sp.symbols("n1:4")
     d = sp.symbols("d1:4")
     a = P.a_vector(n, d)
-    lhs = (sp.Matrix(n).T * P.cayley_unnormalised() * sp.Matrix(d))[0]
+    lhs = (sp.Matrix(n).T * cayley_unnormalised(P.S) * sp.Matrix(d))[0]
     assert sp.expand(lhs - (a.T * sp.Matrix(P.MONOMIALS))[0]) == 0
     w = sp.Matrix([n[j] * d[k] for j in range(3) for k in range(3)])
     assert sp.expand(a - P.K * w) == sp.zeros(10, 1)
@@ -75,7 +78,7 @@ def test_a_vector_reproduces_constraint():
 
 def test_cayley_unnormalised_is_scaled_rotation():
     s = sp.Matrix(P.S)
-    Rt = P.cayley_unnormalised()
+    Rt = cayley_unnormalised(P.S)
     assert sp.expand(Rt.T * Rt - (1 + (s.T * s)[0]) ** 2 * sp.eye(3)) == sp.zeros(3, 3)
 
 
@@ -85,7 +88,7 @@ def test_pack_cost_equals_sum_of_squares():
     s = rng.standard_normal(3)
     data = P.pack(n, d)
     f = sp.lambdify([P.S, get_problem("abs_pol").data], P.cost())
-    Rt = np.array(P.cayley_unnormalised().subs(dict(zip(P.S, s))).tolist(), dtype=float)
+    Rt = np.array(cayley_unnormalised(P.S).subs(dict(zip(P.S, s))).tolist(), dtype=float)
     want = np.sum(np.einsum("si,ij,sj->s", n, Rt, d) ** 2)
     assert f(s, data) == pytest.approx(want, rel=1e-12)
 
@@ -106,6 +109,31 @@ def test_samples_are_noise_free():
         vals = [float(sp.lambdify([prob.unknowns, prob.data], e)(s, data)) for e in prob.equations]
         # the equations are quartic/quadratic in s with O(1) data: round-off ~ 1e-15 (1 + |s|^2)^2
         assert np.max(np.abs(vals)) < 1e-12 * (1 + s @ s) ** 2
+
+
+@pytest.mark.parametrize("mod, S", [(P, 12), (PM, 3)])
+def test_pack_is_dtype_generic(mod, S):
+    # one pack for both: integer slices give exact int64 data, the same numbers as the float path
+    rng = np.random.default_rng(8)
+    n, d = rng.integers(-40, 41, size=(2, S, 3)), rng.integers(-40, 41, size=(2, S, 3))
+    exact = mod.pack(n, d)
+    assert exact.dtype == np.int64
+    assert np.array_equal(mod.pack(n.astype(float), d.astype(float)), exact)
+    # the Z_p instance is that exact data mod p, from the problem's integer geometry
+    prob = mod.problem()
+    zp = prob.zp_instance(np.random.default_rng(0), PRIME)
+    geo = prob.integer_geometry(np.random.default_rng(0))
+    assert np.array_equal(zp, np.mod(mod.pack(*geo), PRIME)) and zp.min() >= 0 and zp.max() < PRIME
+
+
+def test_generated_pack_is_the_problem_pack(results):
+    # the generated module carries the problem's pack verbatim (source copied, not restated)
+    import inspect
+
+    for name, res in results.items():
+        src = inspect.getsource(get_problem(name).pack)
+        assert src in res.code
+        assert "_PACK_SOURCE" not in res.code
 
 
 # --- generator stages --------------------------------------------------------------------------------
@@ -164,7 +192,7 @@ def test_check_reports_histogram():
 
 
 def test_linear_coefficient_code_matches_cse(results):
-    from derivations.autogen.check import load_module
+    from derivations.autogen.loader import load_module
 
     lin = run(get_problem("abs_pol"), GeneratorOptions(coefficient_code="linear"))
     assert "_COEFFICIENT_MAP" in lin.code

@@ -13,12 +13,14 @@ Stages (each a function ``stage(result) -> result`` adding to one :class:`Genera
 8. :func:`~.codegen.codegen` -- the Python module source;
 9. :func:`~.check.check` (optional) -- log10 residual histograms of the generated solver.
 
-All options live in :class:`GeneratorOptions`. See ``notes/elimination-templates.md``.
+All options live in :class:`GeneratorOptions`. Monomials are exponent tuples
+(:mod:`.monomials`); exact ``Z_p`` algebra is :mod:`.modp`; :mod:`.report` draws templates.
+See ``notes/elimination-templates.md``.
 """
 
 from __future__ import annotations
 
-from ..problems import Problem
+from ..problems.problem import Problem
 from .basis import quotient_basis
 from .check import check
 from .codegen import codegen
@@ -28,9 +30,9 @@ from .options import GeneratorOptions
 from .result import GeneratorResult
 from .zp import groebner, instantiate
 
-__all__ = ["GeneratorOptions", "GeneratorResult", "run", "STAGES"]
+__all__ = ["GeneratorOptions", "GeneratorResult", "run"]
 
-STAGES = (instantiate, groebner, quotient_basis, template, verify, coefficients, finalise, codegen)
+_STAGES = (instantiate, groebner, quotient_basis, template, verify, coefficients, finalise, codegen)
 
 
 def run(problem: Problem, options: GeneratorOptions | None = None, *, check_solver: bool = False
@@ -43,7 +45,7 @@ def run(problem: Problem, options: GeneratorOptions | None = None, *, check_solv
         ``.code`` holds the generated module; ``.summary`` the check (when run).
     """
     res = GeneratorResult(problem, options or GeneratorOptions())
-    for stage in STAGES:
+    for stage in _STAGES:
         stage(res)
     if check_solver:
         check(res)

@@ -1,33 +1,14 @@
-"""Stage 3: monomial helpers and the quotient-ring basis (standard monomials)."""
+"""Stage 3: the quotient-ring basis (standard monomials) and the solution count."""
 
 from __future__ import annotations
 
 import itertools
 import time
 
-from .result import GeneratorResult, Monomial
+from .monomials import divides, grevlex_key
+from .result import GeneratorResult
 
-__all__ = ["grevlex_key", "monomials_upto", "divides", "quotient_basis", "mul"]
-
-
-def grevlex_key(m: Monomial) -> tuple:
-    """Sort key, *larger* is greater in grevlex (``x1 > x2 > ...``); sort with ``reverse=True``."""
-    return (sum(m), tuple(-e for e in reversed(m)))
-
-
-def monomials_upto(degree: int, nvars: int) -> list[Monomial]:
-    """All monomials of total degree ``<= degree``, grevlex descending."""
-    out = [m for m in itertools.product(range(degree + 1), repeat=nvars) if sum(m) <= degree]
-    return sorted(out, key=grevlex_key, reverse=True)
-
-
-def divides(a: Monomial, b: Monomial) -> bool:
-    """Whether monomial ``a`` divides ``b``."""
-    return all(x <= y for x, y in zip(a, b))
-
-
-def mul(a: Monomial, b: Monomial) -> Monomial:
-    return tuple(x + y for x, y in zip(a, b))
+__all__ = ["quotient_basis"]
 
 
 def quotient_basis(res: GeneratorResult) -> GeneratorResult:

@@ -3,21 +3,14 @@
 from __future__ import annotations
 
 import time
-import types
 
 import numpy as np
 import sympy as sp
 
+from .loader import load_module
 from .result import GeneratorResult
 
-__all__ = ["load_module", "residuals", "check", "histogram_text"]
-
-
-def load_module(code: str, name: str = "generated") -> types.ModuleType:
-    """Execute generated source ``code`` as a fresh module."""
-    mod = types.ModuleType(name)
-    exec(compile(code, f"<{name}>", "exec"), mod.__dict__)
-    return mod
+__all__ = ["residuals", "check", "histogram_text"]
 
 
 def residuals(res: GeneratorResult, solve, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:

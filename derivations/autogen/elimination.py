@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from . import modp
-from .basis import divides, grevlex_key, monomials_upto, mul
-from .result import GeneratorResult, Monomial
+from .monomials import Monomial, divides, grevlex_key, monomials_upto, mul
+from .result import GeneratorResult
 
 __all__ = ["reducible_monomials", "template", "verify", "zp_matrix"]
 
@@ -34,15 +34,8 @@ def reducible_monomials(basis: list[Monomial], action: int) -> list[Monomial]:
 
 def zp_matrix(res: GeneratorResult, rows: list[tuple[int, Monomial]], columns: list[Monomial],
               ignore: frozenset[Monomial] | set[Monomial] = frozenset()) -> np.ndarray:
-    """Template rows ``m * f_i`` in ``Z_p`` on ``columns`` (int64); monomials in ``ignore`` are skipped."""
-    col = {c: j for j, c in enumerate(columns)}
-    M = np.zeros((len(rows), len(columns)), dtype=np.int64)
-    for r, (i, m) in enumerate(rows):
-        for mono, v in res.zp_equations[i].items():
-            t = mul(m, mono)
-            if t not in ignore:
-                M[r, col[t]] = v
-    return M
+    """Template rows ``m * f_i`` of ``res``'s ``Z_p`` equations on ``columns`` (:func:`.modp.template_matrix`)."""
+    return modp.template_matrix(res.zp_equations, rows, columns, ignore)
 
 
 def _support(res: GeneratorResult, rows: list[tuple[int, Monomial]]) -> set[Monomial]:

@@ -16,8 +16,8 @@ import time
 import numpy as np
 import sympy as sp
 
-from .basis import grevlex_key, mul
-from .result import GeneratorResult, Monomial
+from .monomials import Monomial, grevlex_key, mul
+from .result import GeneratorResult
 
 __all__ = ["coefficients", "finalise"]
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rank", "rref", "inv_mod"]
+from .monomials import Monomial, mul
+
+__all__ = ["rank", "rref", "inv_mod", "template_matrix"]
 
 
 def inv_mod(a: int, p: int) -> int:
@@ -70,3 +72,21 @@ def rank(M: np.ndarray, p: int) -> int:
             R[rows] = (R[rows] - ((R[rows, c] * inv) % p)[:, None] * R[r]) % p
         r += 1
     return r
+
+
+def template_matrix(equations: list[dict[Monomial, int]], rows: list[tuple[int, Monomial]],
+                    columns: list[Monomial], ignore: frozenset[Monomial] | set[Monomial] = frozenset()
+                    ) -> np.ndarray:
+    """Template rows ``m * f_i`` in ``Z_p`` on ``columns``, shape ``(len(rows), len(columns))``, int64.
+
+    ``equations[i]`` is ``f_i`` as ``{monomial: coefficient mod p}``; ``rows`` lists the pairs
+    ``(i, m)``; products that fall on a monomial in ``ignore`` are skipped.
+    """
+    col = {c: j for j, c in enumerate(columns)}
+    M = np.zeros((len(rows), len(columns)), dtype=np.int64)
+    for r, (i, m) in enumerate(rows):
+        for mono, v in equations[i].items():
+            t = mul(m, mono)
+            if t not in ignore:
+                M[r, col[t]] = v
+    return M

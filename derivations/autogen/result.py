@@ -8,10 +8,11 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from ..problems import Problem
+from ..problems.problem import Problem
+from .loader import load_module
+from .modp import template_matrix
+from .monomials import Monomial
 from .options import GeneratorOptions
-
-Monomial = tuple[int, ...]
 
 
 @dataclass
@@ -96,14 +97,10 @@ class GeneratorResult:
 
     def zp_template(self) -> np.ndarray:
         """The reduced template in ``Z_p`` (rows x [excessive, reducible, basis]) -- e.g. for a spy plot."""
-        from .elimination import zp_matrix
-
-        return zp_matrix(self, self.rows, self.columns, ignore=set(self.dropped))
+        return template_matrix(self.zp_equations, self.rows, self.columns, ignore=set(self.dropped))
 
     def numeric_template(self, data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``C0`` and ``C1`` of one float instance ``data (D,)`` (uses the generated code)."""
-        from .check import load_module
-
         mod = self.extra.get("module") or load_module(self.code, self.problem.name)
         self.extra["module"] = mod
         c = mod.coefficients(np.asarray(data, dtype=float)[None])

@@ -8,7 +8,8 @@ import numpy as np
 import sympy as sp
 
 from .modp import inv_mod
-from .result import GeneratorResult, Monomial
+from .monomials import Monomial
+from .result import GeneratorResult
 
 __all__ = ["instantiate", "groebner", "to_mod_p"]
 

@@ -27,10 +27,11 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from . import Problem
+from ..constraints import cayley_unnormalised
+from .problem import Problem
 
-__all__ = ["S", "MONOMIALS", "K", "skew", "cayley_unnormalised", "a_vector", "data_symbols",
-           "A_matrix", "cost", "equations", "problem", "pack", "random_slices", "K_numeric"]
+__all__ = ["S", "MONOMIALS", "K", "a_vector", "data_symbols", "A_matrix", "cost", "equations", "problem",
+           "pack", "random_slices", "integer_slices"]
 
 S = sp.symbols("s1 s2 s3")
 s1, s2, s3 = S
@@ -38,20 +39,9 @@ MONOMIALS: tuple[sp.Expr, ...] = (s1**2, s1 * s2, s1 * s3, s2**2, s2 * s3, s3**2
                                   sp.Integer(1))
 
 
-def skew(w) -> sp.Matrix:
-    """Cross-product matrix ``[w]x``."""
-    return sp.Matrix([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-
-
-def cayley_unnormalised(s=S) -> sp.Matrix:
-    """``R~(s) = (1 - s's) I + 2 [s]x + 2 s s'`` (3 x 3)."""
-    sv = sp.Matrix(s)
-    return (1 - (sv.T * sv)[0]) * sp.eye(3) + 2 * skew(sv) + 2 * sv * sv.T
-
-
 def a_vector(n, d) -> sp.Matrix:
     """Coefficients ``a`` (10 x 1) with ``n' R~(s) d = a' v(s)`` (``v`` = :data:`MONOMIALS`)."""
-    expr = sp.expand((sp.Matrix(n).T * cayley_unnormalised() * sp.Matrix(d))[0])
+    expr = sp.expand((sp.Matrix(n).T * cayley_unnormalised(S) * sp.Matrix(d))[0])
     poly = sp.Poly(expr, *S)
     return sp.Matrix([poly.coeff_monomial(m) for m in MONOMIALS])
 
@@ -68,20 +58,26 @@ def _K() -> sp.Matrix:
 K: sp.Matrix = _K()
 """``(10, 9)`` integer matrix with ``a(n, d) = K kron(n, d)``."""
 
-K_numeric: np.ndarray = np.array(K.tolist(), dtype=float)
-_IU = np.triu_indices(10)
+_K = np.array(K.tolist(), dtype=np.int64)
+"""(10, 9): a(n, d) = _K @ kron(n, d), so that n' R~(s) d = a' v(s) (exact integers)."""
+
+_K_FLOAT = _K.astype(float)
+"""``_K`` as float64 (no cast per call on the float path)."""
+
+_IU_ROW, _IU_COL = np.triu_indices(10)
+"""Row and column indices of the upper triangle of a 10 x 10 matrix, row-major."""
 
 
 def data_symbols() -> tuple[sp.Symbol, ...]:
     """The 55 data symbols ``A_j_k`` (``j <= k``), upper triangle row-major."""
-    return tuple(sp.Symbol(f"A{j}_{k}") for j, k in zip(*_IU))
+    return tuple(sp.Symbol(f"A{j}_{k}") for j, k in zip(_IU_ROW, _IU_COL))
 
 
 def A_matrix() -> sp.Matrix:
     """Symmetric 10 x 10 matrix of the data symbols."""
     syms = iter(data_symbols())
     A = sp.zeros(10, 10)
-    for j, k in zip(*_IU):
+    for j, k in zip(_IU_ROW, _IU_COL):
         A[j, k] = A[k, j] = next(syms)
     return A
 
@@ -98,14 +94,35 @@ def equations() -> tuple[sp.Expr, ...]:
     return tuple(sp.expand(sp.diff(f, x) / 2) for x in S)
 
 
-def pack(n: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Data of ``abs_pol``: ``A[triu]`` from normals ``n (..., S, 3)`` and directions ``d (..., S, 3)``."""
-    n = np.asarray(n, dtype=float)
-    d = np.asarray(d, dtype=float)
+def pack(n, d):
+    """Data ``A[triu]`` (..., 55) from event-plane normals and line directions.
+
+    Parameters
+    ----------
+    n : array-like, shape (..., S, 3)
+        Event-plane normals in the camera frame (any scale; unit in practice), ``S >= 3``.
+    d : array-like, shape (..., S, 3)
+        Line directions in the world frame.
+
+    Returns
+    -------
+    data : ndarray, shape (..., 55)
+        Upper triangle (row-major) of ``A = sum_i a_i a_i'`` with ``a_i = a(n_i, d_i)``; exact
+        integers (int64) when both inputs are integer arrays, else float64.
+    """
+    n = np.asarray(n)
+    d = np.asarray(d)
+    exact = n.dtype.kind in "iu" and d.dtype.kind in "iu"
+    if not exact:
+        n, d = n.astype(float, copy=False), d.astype(float, copy=False)
+    if n.ndim < 2 or n.shape[-1] != 3 or n.shape[-2] < 3:
+        raise ValueError(f"n must have shape (..., S, 3) with S >= 3, found {n.shape}")
+    if d.shape != n.shape:
+        raise ValueError(f"d must have the shape of n {n.shape}, found {d.shape}")
     w = (n[..., :, None] * d[..., None, :]).reshape(n.shape[:-1] + (9,))
-    a = w @ K_numeric.T
+    a = w @ (_K if exact else _K_FLOAT).T
     A = np.swapaxes(a, -1, -2) @ a
-    return A[..., _IU[0], _IU[1]]
+    return A[..., _IU_ROW, _IU_COL]
 
 
 def random_slices(rng: np.random.Generator, n_slices: int, s_true: np.ndarray | None = None
@@ -130,55 +147,17 @@ def random_slices(rng: np.random.Generator, n_slices: int, s_true: np.ndarray | 
     return n, d, s
 
 
-def _zp_instance(rng: np.random.Generator, p: int, n_slices: int = 12) -> np.ndarray:
-    """Integer ``A[triu] mod p`` of ``n_slices`` random integer slices (generic, not noise-free)."""
+def integer_slices(rng: np.random.Generator, n_slices: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """Random integer normals and directions ``(n, d)``, each ``(n_slices, 3)`` in ``[-40, 40]``
+    (generic slices, not noise-free; ``pack`` of them is exact)."""
     n = rng.integers(-40, 41, size=(n_slices, 3))
     d = rng.integers(-40, 41, size=(n_slices, 3))
-    Kint = np.array(K.tolist(), dtype=np.int64)
-    w = (n[:, :, None] * d[:, None, :]).reshape(n_slices, 9)
-    a = w @ Kint.T
-    A = a.T @ a
-    return np.mod(A[_IU], p)
+    return n, d
 
 
 def _sample(rng: np.random.Generator, n_slices: int = 10) -> tuple[np.ndarray, np.ndarray]:
     n, d, s = random_slices(rng, n_slices)
     return pack(n, d), s
-
-
-_PACK_SOURCE = '''\
-_K = np.array({K}, dtype=float)
-"""(10, 9): a(n, d) = _K @ kron(n, d), so that n' R~(s) d = a' v(s)."""
-
-_IU = np.triu_indices(10)
-
-
-def pack(n, d):
-    """Data ``A[triu]`` (..., 55) from event-plane normals and line directions.
-
-    Parameters
-    ----------
-    n : array-like, shape (..., S, 3)
-        Event-plane normals in the camera frame (any scale; unit in practice), ``S >= 3``.
-    d : array-like, shape (..., S, 3)
-        Line directions in the world frame.
-
-    Returns
-    -------
-    data : ndarray, shape (..., 55)
-        Upper triangle (row-major) of ``A = sum_i a_i a_i'`` with ``a_i = a(n_i, d_i)``.
-    """
-    n = np.asarray(n, dtype=float)
-    d = np.asarray(d, dtype=float)
-    if n.ndim < 2 or n.shape[-1] != 3 or n.shape[-2] < 3:
-        raise ValueError(f"n must have shape (..., S, 3) with S >= 3, found {{n.shape}}")
-    if d.shape != n.shape:
-        raise ValueError(f"d must have the shape of n {{n.shape}}, found {{d.shape}}")
-    w = (n[..., :, None] * d[..., None, :]).reshape(n.shape[:-1] + (9,))
-    a = w @ _K.T
-    A = np.swapaxes(a, -1, -2) @ a
-    return A[..., _IU[0], _IU[1]]
-'''
 
 
 @cache
@@ -199,13 +178,7 @@ def problem() -> Problem:
         unknowns=S,
         data=data_symbols(),
         equations=equations(),
-        zp_instance=_zp_instance,
-        sample=_sample,
-        pack_source=_PACK_SOURCE.format(K=_int_rows(K)),
         pack=pack,
+        integer_geometry=integer_slices,
+        sample=_sample,
     )
-
-
-def _int_rows(M: sp.Matrix) -> str:
-    rows = ",\n    ".join("[" + ", ".join(f"{int(x)}" for x in M.row(r)) + "]" for r in range(M.rows))
-    return "[\n    " + rows + ",\n]"

@@ -14,8 +14,8 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from . import Problem
-from .abs_pol import MONOMIALS, K, K_numeric, S, _int_rows, random_slices
+from .abs_pol import _K, _K_FLOAT, MONOMIALS, S, integer_slices, random_slices
+from .problem import Problem
 
 __all__ = ["data_symbols", "equations", "problem", "pack"]
 
@@ -31,32 +31,6 @@ def equations() -> tuple[sp.Expr, ...]:
     return tuple(sp.expand(sum(a[10 * i + k] * MONOMIALS[k] for k in range(10))) for i in range(3))
 
 
-def pack(n: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Data ``(..., 30)`` from normals ``n (..., 3, 3)`` and directions ``d (..., 3, 3)``."""
-    n = np.asarray(n, dtype=float)
-    d = np.asarray(d, dtype=float)
-    w = (n[..., :, None] * d[..., None, :]).reshape(n.shape[:-1] + (9,))
-    return (w @ K_numeric.T).reshape(n.shape[:-2] + (30,))
-
-
-def _zp_instance(rng: np.random.Generator, p: int) -> np.ndarray:
-    n = rng.integers(-40, 41, size=(3, 3))
-    d = rng.integers(-40, 41, size=(3, 3))
-    Kint = np.array(K.tolist(), dtype=np.int64)
-    w = (n[:, :, None] * d[:, None, :]).reshape(3, 9)
-    return np.mod((w @ Kint.T).reshape(30), p)
-
-
-def _sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    n, d, s = random_slices(rng, 3)
-    return pack(n, d), s
-
-
-_PACK_SOURCE = '''\
-_K = np.array({K}, dtype=float)
-"""(10, 9): a(n, d) = _K @ kron(n, d), so that n' R~(s) d = a' v(s)."""
-
-
 def pack(n, d):
     """Data (..., 30): the three a-vectors ``a(n_i, d_i)`` one after the other.
 
@@ -70,16 +44,28 @@ def pack(n, d):
     Returns
     -------
     data : ndarray, shape (..., 30)
+        Exact integers (int64) when both inputs are integer arrays, else float64.
     """
-    n = np.asarray(n, dtype=float)
-    d = np.asarray(d, dtype=float)
+    n = np.asarray(n)
+    d = np.asarray(d)
+    exact = n.dtype.kind in "iu" and d.dtype.kind in "iu"
+    if not exact:
+        n, d = n.astype(float, copy=False), d.astype(float, copy=False)
     if n.ndim < 2 or n.shape[-2:] != (3, 3):
-        raise ValueError(f"n must have shape (..., 3, 3), found {{n.shape}}")
+        raise ValueError(f"n must have shape (..., 3, 3), found {n.shape}")
     if d.shape != n.shape:
-        raise ValueError(f"d must have the shape of n {{n.shape}}, found {{d.shape}}")
+        raise ValueError(f"d must have the shape of n {n.shape}, found {d.shape}")
     w = (n[..., :, None] * d[..., None, :]).reshape(n.shape[:-1] + (9,))
-    return (w @ _K.T).reshape(n.shape[:-2] + (30,))
-'''
+    return (w @ (_K if exact else _K_FLOAT).T).reshape(n.shape[:-2] + (30,))
+
+
+def _integer_slices(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    return integer_slices(rng, 3)
+
+
+def _sample(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    n, d, s = random_slices(rng, 3)
+    return pack(n, d), s
 
 
 @cache
@@ -98,8 +84,7 @@ def problem() -> Problem:
         unknowns=S,
         data=data_symbols(),
         equations=equations(),
-        zp_instance=_zp_instance,
-        sample=_sample,
-        pack_source=_PACK_SOURCE.format(K=_int_rows(K)),
         pack=pack,
+        integer_geometry=_integer_slices,
+        sample=_sample,
     )

@@ -31,8 +31,8 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from . import Problem
 from . import abs_pol as _ap
+from .problem import Problem
 
 __all__ = ["equations", "quintic_equations", "problem", "pack", "cost"]
 
@@ -67,7 +67,7 @@ def _sample(rng: np.random.Generator, n_slices: int = 10) -> tuple[np.ndarray, n
 
 @cache
 def problem() -> Problem:
-    """The :class:`~derivations.problems.Problem` ``abs_pol_normalised`` (study; not registered)."""
+    """The :class:`~derivations.problems.Problem` ``abs_pol_normalised`` (study; not generated into ``_gen/``)."""
     base = _ap.problem()
     return Problem(
         name="abs_pol_normalised",
@@ -83,8 +83,7 @@ def problem() -> Problem:
         unknowns=S,
         data=base.data,
         equations=equations(),
-        zp_instance=base.zp_instance,
-        sample=_sample,
-        pack_source=base.pack_source,
         pack=pack,
+        integer_geometry=base.integer_geometry,
+        sample=_sample,
     )
