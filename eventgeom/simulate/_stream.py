@@ -1,0 +1,426 @@
+"""Raw events of a line map seen along a continuous trajectory, with ground-truth labels.
+
+Entry point :func:`event_stream` -> :class:`EventStream` (an :class:`~eventgeom.io.EventArray` in
+sensor pixels and absolute seconds, plus per-event truth: line id or -1, true time, noise-free
+pixel and bearing). Model: each visible projected segment fires at a rate ``(length in px) x
+|normal image speed| / threshold_px``, at points lying exactly on its projection at their own
+time; then pixel noise, timestamp jitter, occlusions, uniform clutter, hot pixels and a per-pixel
+refractory period. Poses follow ``X_c = R X_w + t`` (``Trajectory.poses_at``). The model and what it
+leaves out: ``notes/event-simulator.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from .._checks import as_array
+from ..camera import PinholeCamera
+from ..io import EventArray, Trajectory
+from ..linemap import LineMap
+
+__all__ = ["EventStream", "event_stream", "random_occlusions", "KIND_LINE", "KIND_CLUTTER", "KIND_HOT"]
+
+Array = NDArray[np.float64]
+
+KIND_LINE, KIND_CLUTTER, KIND_HOT = 0, 1, 2  #: values of :attr:`EventStream.kind`
+_NODES = 9  # quadrature nodes along the visible part of a segment, per time step
+_CHUNK_NODES = 400_000  # (steps x lines x nodes) per vectorised block
+_CHUNK_EVENTS = 500_000
+
+
+@dataclass(frozen=True, eq=False)
+class EventStream:
+    """Simulated events with their ground truth, sorted by ``events.t``; ``N`` events.
+
+    Attributes
+    ----------
+    events : EventArray
+        What a sensor reports: times (s, with jitter), integer sensor pixels (distorted), polarity.
+    line_id : ndarray of int64, shape (N,)
+        Id of the segment (``LineMap.ids``) that caused the event, ``-1`` for clutter and hot pixels.
+    line_index : ndarray of int64, shape (N,)
+        Row of that segment in the map, ``-1`` likewise.
+    kind : ndarray of int8, shape (N,)
+        ``KIND_LINE`` (0), ``KIND_CLUTTER`` (1) or ``KIND_HOT`` (2).
+    t_true : ndarray, shape (N,)
+        Time (s) at which the edge crossed the point (before jitter); the pose to score with.
+    uv_true : ndarray, shape (N, 2)
+        Noise-free sensor pixel (distorted, continuous): the segment's projection at ``t_true``.
+    uv : ndarray, shape (N, 2)
+        ``uv_true`` plus the pixel noise, before rounding to the pixel grid (``events.x, .y``).
+    bearing_true : ndarray, shape (N, 3)
+        Noise-free bearing ``(x, y, 1)`` (normalised, undistorted) of ``uv_true``.
+    segment_param : ndarray, shape (N,)
+        Position along the segment, ``X_w = P + s (Q - P)``, ``s`` in [0, 1]; NaN off the lines.
+    counts : mapping str -> int
+        Bookkeeping: ``line`` (line events generated in view), ``occluded``, ``clutter``, ``hot``,
+        ``refractory`` (events the dead time removed), ``outside`` (pushed off the sensor by noise).
+
+    For clutter and hot-pixel events ``t_true = events.t`` and ``uv_true``/``bearing_true`` are
+    those of their own (uniform or pixel-centre) position.
+    """
+
+    events: EventArray
+    line_id: NDArray[np.int64]
+    line_index: NDArray[np.int64]
+    kind: NDArray[np.int8]
+    t_true: Array
+    uv_true: Array
+    uv: Array
+    bearing_true: Array
+    segment_param: Array
+    counts: Mapping[str, int]
+
+    def __len__(self) -> int:
+        return len(self.events)
+
+    @property
+    def is_line(self) -> NDArray[np.bool_]:
+        """Mask (N,) of the events caused by a segment."""
+        return self.kind == KIND_LINE
+
+    def select(self, mask: Any) -> EventStream:
+        """The events picked by a boolean mask (N,) or an index array, with their truth."""
+        m = np.asarray(mask)
+        if m.dtype == bool and m.shape != (len(self),):
+            raise ValueError(f"mask must have shape ({len(self)},), found {m.shape}")
+        return EventStream(self.events.select(m), self.line_id[m], self.line_index[m], self.kind[m],
+                           self.t_true[m], self.uv_true[m], self.uv[m], self.bearing_true[m],
+                           self.segment_param[m], self.counts)
+
+    def between(self, t_start: float | None = None, t_end: float | None = None) -> EventStream:
+        """Events with ``t_start <= events.t < t_end`` (either bound may be None)."""
+        t = self.events.t
+        i0 = 0 if t_start is None else int(np.searchsorted(t, t_start, side="left"))
+        i1 = len(self) if t_end is None else int(np.searchsorted(t, t_end, side="left"))
+        return self.select(np.arange(i0, max(i0, i1)))
+
+
+def random_occlusions(rng: np.random.Generator, line_map: LineMap, t_start: float, t_end: float,
+                      n: int, duration: float) -> list[tuple[int, float, float]]:
+    """``n`` random ``(line id, t0, t1)`` occlusions of length ``duration`` (s) inside ``[t_start, t_end]``,
+    for the ``occlusions`` argument of :func:`event_stream` (distinct lines while ``n <= len(line_map)``)."""
+    if duration <= 0 or duration > t_end - t_start:
+        raise ValueError(f"duration must be in (0, {t_end - t_start}], found {duration!r}")
+    ids = line_map.ids
+    pick = rng.permutation(len(ids))[:n] if n <= len(ids) else rng.integers(0, len(ids), n)
+    t0 = rng.uniform(t_start, t_end - duration, len(pick))
+    return [(int(ids[i]), float(a), float(a + duration)) for i, a in zip(pick, t0)]
+
+
+def _clip_window(camera: PinholeCamera) -> tuple[float, float, float, float]:
+    """Undistorted-pixel box ``(umin, umax, vmin, vmax)`` holding the whole sensor."""
+    W, H = camera.width, camera.height
+    if not camera.has_distortion:
+        return -0.5, W - 0.5, -0.5, H - 0.5
+    s = np.linspace(0.0, 1.0, 200)
+    u, v = -0.5 + W * s, -0.5 + H * s
+    border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], 1), np.stack([u, np.full_like(u, H - 0.5)], 1),
+                             np.stack([np.full_like(v, -0.5), v], 1), np.stack([np.full_like(v, W - 0.5), v], 1)])
+    und = camera.undistort_pixels(border)
+    return (float(und[:, 0].min()) - 2.0, float(und[:, 0].max()) + 2.0,
+            float(und[:, 1].min()) - 2.0, float(und[:, 1].max()) + 2.0)
+
+
+def _clip(a: Array, b: Array) -> tuple[Array, Array]:
+    """Interval ``[lo, hi]`` of ``s`` in [0, 1] with ``a + b s >= 0`` for all constraints (last axis)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = -a / b
+    lo = np.max(np.where(b > 0, r, -np.inf), axis=-1, initial=0.0)
+    hi = np.min(np.where(b < 0, r, np.inf), axis=-1, initial=1.0)
+    hi = np.where(np.any((b == 0) & (a < 0), axis=-1), -np.inf, hi)
+    return lo, hi
+
+
+def _line_events(rng: np.random.Generator, P: Array, D: Array, trajectory: Trajectory, camera: PinholeCamera,
+                 edges: Array, threshold_px: float, contrast: Array, near: float,
+                 max_events: int) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array, NDArray[np.int8]]:
+    """Draw (segment row, step index, segment parameter, true time, polarity) of the line events."""
+    L = P.shape[0]
+    K = camera.K
+    umin, umax, vmin, vmax = _clip_window(camera)
+    nodes = np.linspace(0.0, 1.0, _NODES)
+    chunk = max(1, _CHUNK_NODES // (L * _NODES))
+    out_l, out_k, out_s, out_t, out_p = [], [], [], [], []
+    total = 0
+    for c0 in range(0, edges.size - 1, chunk):
+        te = edges[c0:c0 + chunk + 1]
+        R, t = trajectory.poses_at(te)
+        HP = (np.einsum("kij,lj->kli", R, P) + t[:, None, :]) @ K.T  # (k+1, L, 3) homogeneous pixels of P
+        HD = np.einsum("kij,lj->kli", R, D) @ K.T  # of the direction Q - P
+        # constraints a + b s >= 0: in front (z >= near), then the four sides of the window (times z > 0)
+        a = np.stack([HP[..., 2] - near, HP[..., 0] - umin * HP[..., 2], umax * HP[..., 2] - HP[..., 0],
+                      HP[..., 1] - vmin * HP[..., 2], vmax * HP[..., 2] - HP[..., 1]], axis=-1)
+        b = np.stack([HD[..., 2], HD[..., 0] - umin * HD[..., 2], umax * HD[..., 2] - HD[..., 0],
+                      HD[..., 1] - vmin * HD[..., 2], vmax * HD[..., 2] - HD[..., 1]], axis=-1)
+        zlo, zhi = _clip(a[..., :1], b[..., :1])
+        ilo, ihi = _clip(a, b)
+        iok = ihi > ilo
+        # in front at both ends of the step; in the window at either end
+        lo_img = np.minimum(np.where(iok[:-1], ilo[:-1], np.inf), np.where(iok[1:], ilo[1:], np.inf))
+        hi_img = np.maximum(np.where(iok[:-1], ihi[:-1], -np.inf), np.where(iok[1:], ihi[1:], -np.inf))
+        lo = np.maximum(lo_img, np.maximum(zlo[:-1], zlo[1:]))
+        hi = np.minimum(hi_img, np.minimum(zhi[:-1], zhi[1:]))
+        valid = hi > lo
+        lo, hi = np.where(valid, lo, 0.0), np.where(valid, hi, 1.0)
+        s = lo[..., None] + (hi - lo)[..., None] * nodes  # (k, L, Q)
+        H0 = HP[:-1, :, None, :] + s[..., None] * HD[:-1, :, None, :]
+        H1 = HP[1:, :, None, :] + s[..., None] * HD[1:, :, None, :]
+        z0 = np.where(valid[..., None, None], H0[..., 2:3], 1.0)
+        z1 = np.where(valid[..., None, None], H1[..., 2:3], 1.0)
+        u0, u1 = H0[..., :2] / z0, H1[..., :2] / z1
+        e = u0[..., -1, :] - u0[..., 0, :]
+        ne = np.linalg.norm(e, axis=-1, keepdims=True)
+        n_img = np.stack([-e[..., 1], e[..., 0]], axis=-1) / np.where(ne > 0, ne, 1.0)  # left normal
+        delta = np.einsum("klqi,kli->klq", u1 - u0, n_img)  # signed normal displacement over the step (px)
+        ell = 0.5 * (np.linalg.norm(np.diff(u0, axis=-2), axis=-1) + np.linalg.norm(np.diff(u1, axis=-2), axis=-1))
+        ad = np.abs(delta)
+        mean = ell * 0.5 * (ad[..., :-1] + ad[..., 1:]) / threshold_px
+        mean[~valid] = 0.0
+        counts = rng.poisson(mean)
+        n = int(counts.sum())
+        total += n
+        if total > max_events:
+            raise ValueError(f"event_stream: more than max_events={max_events} line events; shorten the time "
+                             f"range, raise threshold_px or max_events")
+        flat = np.repeat(np.arange(counts.size), counts.ravel())
+        kk, ll, qq = np.unravel_index(flat, counts.shape)
+        w = rng.random(n)
+        s_a, s_b = s[kk, ll, qq], s[kk, ll, qq + 1]
+        d_a, d_b = delta[kk, ll, qq], delta[kk, ll, qq + 1]
+        out_l.append(ll)
+        out_k.append(c0 + kk)
+        out_s.append(s_a + w * (s_b - s_a))
+        out_t.append(te[kk] + rng.random(n) * (te[kk + 1] - te[kk]))
+        # contrast +1: the left side (of P -> Q in the image) is brighter; the edge moving towards it
+        # darkens the pixels it crosses (polarity 0), moving away brightens them (polarity 1)
+        out_p.append((contrast[ll] * (d_a + w * (d_b - d_a)) < 0).astype(np.int8))
+    if not out_l:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0, np.int8)
+    return (np.concatenate(out_l), np.concatenate(out_k), np.concatenate(out_s), np.concatenate(out_t),
+            np.concatenate(out_p))
+
+
+def _quat_rotate(q: Array, v: Array) -> Array:
+    """Rotate vectors ``v`` (N, 3) by unit quaternions ``q`` (N, 4) ``(x, y, z, w)``."""
+    u, w = q[:, :3], q[:, 3:4]
+    c = 2.0 * np.cross(u, v)
+    return v + w * c + np.cross(u, c)
+
+
+def _bearings(trajectory: Trajectory, edges: Array, k: NDArray[np.int64], X: Array, t: Array,
+              near: float) -> Array:
+    """Bearings (N, 3) of world points ``X`` (N, 3) at times ``t`` (N,) inside steps ``k``; NaN if behind.
+
+    Poses by SLERP / linear centre between the step's two ends, which is the trajectory's own
+    interpolation (the steps contain its sample times), without scipy's per-event overhead.
+    """
+    R_e, t_e = trajectory.poses_at(edges)
+    off = np.asarray(getattr(trajectory, "camera_offset", np.zeros(3)), float)
+    p_e = -np.einsum("kji,kj->ki", R_e, t_e + off)  # camera centres: t = -R p - offset
+    q_e = Rotation.from_matrix(R_e).as_quat()
+    flip = np.sum(q_e[1:] * q_e[:-1], axis=1) < 0  # one hemisphere along the path
+    q_e[1:] *= np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)[:, None]
+    out = np.empty((X.shape[0], 3))
+    for c0 in range(0, X.shape[0], _CHUNK_EVENTS):
+        sl = slice(c0, c0 + _CHUNK_EVENTS)
+        kk = k[sl]
+        w = ((t[sl] - edges[kk]) / (edges[kk + 1] - edges[kk]))[:, None]
+        q0, q1 = q_e[kk], q_e[kk + 1]
+        cos = np.clip(np.sum(q0 * q1, axis=1, keepdims=True), -1.0, 1.0)
+        th = np.arccos(cos)
+        sin = np.sin(th)
+        small = sin < 1e-9
+        sin = np.where(small, 1.0, sin)
+        a = np.where(small, 1.0 - w, np.sin((1.0 - w) * th) / sin)
+        b = np.where(small, w, np.sin(w * th) / sin)
+        q = a * q0 + b * q1
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        p = (1.0 - w) * p_e[kk] + w * p_e[kk + 1]
+        Xc = _quat_rotate(q, X[sl] - p) - off
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = Xc / Xc[:, 2:3]
+        h[Xc[:, 2] < near] = np.nan
+        out[sl] = h
+    return out
+
+
+def _check(name: str, val: Any, lo: float = 0.0, strict: bool = False) -> float:
+    v = float(val)
+    if not np.isfinite(v) or v < lo or (strict and v == lo):
+        raise ValueError(f"{name} must be finite and {'>' if strict else '>='} {lo}, found {val!r}")
+    return v
+
+
+def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajectory, camera: PinholeCamera, *,
+                 t_start: float | None = None, t_end: float | None = None, threshold_px: float = 1.0,
+                 contrast: Any = None, pixel_noise: float = 0.0, time_jitter: float = 0.0,
+                 refractory: float = 0.0, clutter_fraction: float = 0.0, clutter_rate: float = 0.0,
+                 hot_pixels: int = 0, hot_pixel_rate: float = 1000.0, occlusions: Any = (),
+                 near: float = 0.01, dt: float = 5e-4, max_events: int = 50_000_000) -> EventStream:
+    """Simulate the events a sensor would report while ``trajectory`` views ``line_map``.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    line_map : LineMap (or array-like (L, 2, 3) of world endpoints)
+    trajectory : Trajectory
+        Ground truth; poses from ``trajectory.poses_at`` (world to camera).
+    camera : PinholeCamera
+        With ``width`` and ``height``; distortion, if any, is applied to the emitted pixels.
+    t_start, t_end : float, optional
+        Time range (absolute s), default the trajectory's ``time_range``.
+    threshold_px : float
+        Normal image motion (px) per event per pixel of edge length: a segment ``ell`` px long
+        moving at normal speed ``v`` px/s fires ``ell |v| / threshold_px`` events/s (a still
+        camera fires none). Lengths and speeds in the undistorted pixel image.
+    contrast : array-like (L,) of +-1, optional
+        Which side of each segment is brighter (+1: the left of ``P -> Q`` in the image); sets
+        the polarity: ``1`` where the edge moves away from its bright side. Default the map's
+        ``columns["contrast"]`` sign if present, else random.
+    pixel_noise : float
+        Std (px) of the Gaussian noise added to each line event's sensor position (before the
+        events are rounded to integer pixels).
+    time_jitter : float
+        Std (s) of the Gaussian noise on line events' timestamps (clipped to the range).
+    refractory : float
+        Dead time (s) of a pixel after each event it emits (applied to all events, on the
+        reported times).
+    clutter_fraction : float in [0, 1)
+        Uniform background events (pixels and times uniform, random polarity) in this expected
+        fraction of line + clutter events (before the refractory filter). Or ``clutter_rate``:
+        events per second on the whole sensor (not both).
+    hot_pixels : int
+        Number of distinct random pixels that fire on their own, each a Poisson process of
+        ``hot_pixel_rate`` events/s with one polarity.
+    occlusions : sequence of (line id, t0, t1)
+        The segment ``line id`` emits nothing while ``t0 <= t_true < t1`` (see :func:`random_occlusions`).
+    near : float
+        Points closer than this depth (map unit) are not seen.
+    dt : float
+        Internal step (s) over which each segment's visible extent and rate are evaluated;
+        event positions are exact at every event's own time whatever ``dt``.
+    max_events : int
+        Refuse (``ValueError``) to draw more line events than this.
+
+    Returns
+    -------
+    EventStream
+        Events sorted by time with per-event ground truth.
+
+    Raises
+    ------
+    ValueError
+        Bad parameters, a time range outside the trajectory, a camera without size, unknown
+        occluded ids.
+    """
+    if not isinstance(line_map, LineMap):
+        line_map = LineMap(line_map)
+    if not isinstance(trajectory, Trajectory):
+        raise ValueError(f"trajectory must be an eventgeom.io.Trajectory, found {type(trajectory).__name__}")
+    if camera.width is None or camera.height is None:
+        raise ValueError("camera must have a width and a height (the sensor's size)")
+    r0, r1 = trajectory.time_range
+    t_start = r0 if t_start is None else float(t_start)
+    t_end = r1 if t_end is None else float(t_end)
+    if not (r0 <= t_start < t_end <= r1):
+        raise ValueError(f"need {r0!r} <= t_start < t_end <= {r1!r} (the trajectory's range), found "
+                         f"t_start={t_start!r}, t_end={t_end!r}")
+    threshold_px = _check("threshold_px", threshold_px, strict=True)
+    pixel_noise, time_jitter = _check("pixel_noise", pixel_noise), _check("time_jitter", time_jitter)
+    refractory, clutter_rate = _check("refractory", refractory), _check("clutter_rate", clutter_rate)
+    hot_pixel_rate, near = _check("hot_pixel_rate", hot_pixel_rate), _check("near", near, strict=True)
+    dt = _check("dt", dt, strict=True)
+    clutter_fraction = _check("clutter_fraction", clutter_fraction)
+    if clutter_fraction >= 1:
+        raise ValueError(f"clutter_fraction must be in [0, 1), found {clutter_fraction!r}")
+    if clutter_fraction > 0 and clutter_rate > 0:
+        raise ValueError("give clutter_fraction or clutter_rate, not both")
+    if int(hot_pixels) != hot_pixels or hot_pixels < 0:
+        raise ValueError(f"hot_pixels must be an integer >= 0, found {hot_pixels!r}")
+    L = len(line_map)
+    if contrast is None:
+        col = line_map.columns.get("contrast")
+        contrast = np.sign(col) if col is not None else rng.choice([-1.0, 1.0], L)
+    contrast = as_array(contrast, "contrast", (L,))
+    if np.any(np.abs(contrast) != 1):
+        raise ValueError("contrast must hold +1 or -1 per segment")
+    occ = np.asarray(occlusions, float).reshape(-1, 3) if len(occlusions) else np.zeros((0, 3))
+    occ_rows = line_map.index_of(occ[:, 0].astype(np.int64)) if occ.size else np.zeros(0, np.int64)
+    W, H = camera.width, camera.height
+
+    # ---- line events: where and when, then exact positions at their own times
+    # steps: a regular grid plus the trajectory's own sample times, so that within a step the
+    # trajectory is one SLERP / linear piece and interpolating between the step's ends is exact
+    n_steps = max(1, int(np.ceil((t_end - t_start) / dt - 1e-9)))
+    grid = np.minimum(t_start + dt * np.arange(n_steps + 1), t_end)
+    ts = trajectory.times
+    edges = np.union1d(np.concatenate([grid, [t_end]]), ts[(ts > t_start) & (ts < t_end)])
+    P, Q = line_map.endpoints
+    D = Q - P
+    rows, kstep, sp, tt, pol = _line_events(rng, P, D, trajectory, camera, edges, threshold_px, contrast,
+                                            near, int(max_events))
+    occluded = np.zeros(rows.shape, bool)
+    for r, a, b in zip(occ_rows, occ[:, 1], occ[:, 2]):
+        occluded |= (rows == r) & (tt >= a) & (tt < b)
+    n_occluded = int(occluded.sum())
+    rows, kstep, sp, tt, pol = rows[~occluded], kstep[~occluded], sp[~occluded], tt[~occluded], pol[~occluded]
+    bear = _bearings(trajectory, edges, kstep, P[rows] + sp[:, None] * D[rows], tt, near)
+    uv_true = camera.normalized_to_pixels(np.nan_to_num(bear[:, :2], nan=1e6))
+    seen = np.isfinite(bear[:, 0]) & camera.in_image(uv_true)
+    rows, sp, tt, pol, bear, uv_true = rows[seen], sp[seen], tt[seen], pol[seen], bear[seen], uv_true[seen]
+    n_line = rows.size
+    uv = uv_true + rng.normal(0.0, pixel_noise, uv_true.shape) if pixel_noise > 0 else uv_true.copy()
+    t_rep = np.clip(tt + rng.normal(0.0, time_jitter, n_line), t_start, t_end) if time_jitter > 0 else tt.copy()
+
+    # ---- clutter and hot pixels
+    n_cl = int(rng.poisson(n_line * clutter_fraction / (1.0 - clutter_fraction))) if clutter_fraction > 0 else 0
+    if clutter_rate > 0:
+        n_cl = int(rng.poisson(clutter_rate * (t_end - t_start)))
+    pix = rng.integers(0, W * H, n_cl)
+    uv_cl = np.stack([pix % W, pix // W], 1) + rng.uniform(-0.5, 0.5, (n_cl, 2))
+    t_cl = rng.uniform(t_start, t_end, n_cl)
+    p_cl = rng.integers(0, 2, n_cl).astype(np.int8)
+    hot = rng.choice(W * H, size=int(hot_pixels), replace=False) if hot_pixels else np.zeros(0, np.int64)
+    n_hot = rng.poisson(hot_pixel_rate * (t_end - t_start), hot.size)
+    hp = np.repeat(hot, n_hot)
+    uv_hot = np.stack([hp % W, hp // W], 1).astype(float)
+    t_hot = rng.uniform(t_start, t_end, hp.size)
+    p_hot = np.repeat(rng.integers(0, 2, hot.size), n_hot).astype(np.int8)
+
+    # ---- merge, round to pixels, drop what noise pushed off the sensor, sort, dead time
+    kind = np.concatenate([np.full(n_line, KIND_LINE), np.full(n_cl, KIND_CLUTTER),
+                           np.full(hp.size, KIND_HOT)]).astype(np.int8)
+    uv_all = np.concatenate([uv, uv_cl, uv_hot])
+    uv_true_all = np.concatenate([uv_true, uv_cl, uv_hot])
+    xy = np.rint(uv_all).astype(np.int64)
+    inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+    t_all = np.concatenate([t_rep, t_cl, t_hot])
+    order = np.flatnonzero(inside)
+    order = order[np.argsort(t_all[order], kind="stable")]
+    n_refr = 0
+    if refractory > 0 and order.size:
+        from ._refractory import refractory_keep
+
+        keep = refractory_keep(xy[order, 1] * W + xy[order, 0], t_all[order], refractory, W * H)
+        n_refr = int(order.size - keep.sum())
+        order = order[keep]
+    rows_all = np.concatenate([rows, np.full(n_cl + hp.size, -1, np.int64)])
+    bear_off = camera.pixels_to_bearings(np.concatenate([uv_cl, uv_hot]))
+    bear_all = np.concatenate([bear, bear_off])
+    ids = np.where(rows_all >= 0, line_map.ids[np.maximum(rows_all, 0)], -1) if L else rows_all
+    ev = EventArray(t_all[order], xy[order, 0], xy[order, 1],
+                    np.concatenate([pol, p_cl, p_hot])[order])
+    counts = {"line": n_line, "occluded": n_occluded, "clutter": n_cl, "hot": int(hp.size),
+              "refractory": n_refr, "outside": int(np.sum(~inside))}
+    return EventStream(ev, ids[order], rows_all[order], kind[order],
+                       np.concatenate([tt, t_cl, t_hot])[order], uv_true_all[order], uv_all[order],
+                       bear_all[order], np.concatenate([sp, np.full(n_cl + hp.size, np.nan)])[order],
+                       MappingProxyType(counts))
