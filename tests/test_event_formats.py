@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eventgeom.io import FormatError
+from eventgeom import data_dir
+from eventgeom.io import FormatError, read_events
 from eventgeom.io.events import EventArray
 from eventgeom.io.formats import (
     EventFileInfo,
@@ -27,7 +28,7 @@ h5py = pytest.importorskip("h5py")
 W, H = 640, 480
 # (file name, format the writer is asked for, format the detector must report)
 CASES = [("rec.aedat4", None, "aedat4"), ("rec.raw", None, "evt3"), ("rec2.raw", "evt2", "evt2"),
-         ("rec.dat", None, "dat"), ("rec.h5", None, "hdf5")]
+         ("rec.dat", None, "dat"), ("rec.h5", None, "hdf5"), ("events.txt", None, "ecd")]
 
 
 def _events(seed: int, n: int = 20_000, t0_us: int = 1_650_000_000_000_000) -> EventArray:
@@ -37,9 +38,15 @@ def _events(seed: int, n: int = 20_000, t0_us: int = 1_650_000_000_000_000) -> E
     return EventArray(us / 1e6, rng.integers(0, W, n), rng.integers(0, H, n), rng.integers(0, 2, n))
 
 
+def _clock(detected: str) -> int:
+    """Start of the test clock in microseconds: Unix time, or 1 s for ECD text (its writer rounds
+    ``t * 1e9`` in float64, exact only for clocks below ~1e7 s, as the ECD's own)."""
+    return 1_000_000 if detected == "ecd" else 1_650_000_000_000_000
+
+
 @pytest.mark.parametrize(("name", "fmt", "detected"), CASES)
 def test_round_trip_is_identical(tmp_path: Path, name: str, fmt: str | None, detected: str) -> None:
-    ev = _events(1)
+    ev = _events(1, t0_us=_clock(detected))
     path = write_event_file(tmp_path / name, ev, width=W, height=H, format=fmt)
     assert detect_event_format(path) == detected
     back = read_event_file(path)
@@ -47,12 +54,12 @@ def test_round_trip_is_identical(tmp_path: Path, name: str, fmt: str | None, det
     assert len(back) == len(ev)
     for k in "txyp":
         np.testing.assert_array_equal(getattr(back, k), getattr(ev, k), err_msg=k)
-    assert back.t[0] > 1.6e9  # absolute seconds, the header's t0 / t_offset restored
+    assert back.t[0] >= _clock(detected) / 1e6  # absolute seconds, the header's t0 / t_offset restored
 
 
 @pytest.mark.parametrize(("name", "fmt", "detected"), CASES)
 def test_time_range_matches_between(tmp_path: Path, name: str, fmt: str | None, detected: str) -> None:
-    ev = _events(2)
+    ev = _events(2, t0_us=_clock(detected))
     path = write_event_file(tmp_path / name, ev, width=W, height=H, format=fmt)
     rng = np.random.default_rng(3)
     for _ in range(3):
@@ -185,8 +192,23 @@ def test_writer_checks_its_input(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="inside 100 x 100"):
         write_event_file(tmp_path / "a.raw", ev, width=100, height=100)
     with pytest.raises(ValueError, match="format must be"):
-        write_event_file(tmp_path / "a.txt", ev, width=W, height=H)
+        write_event_file(tmp_path / "a.bag", ev, width=W, height=H)
     with pytest.raises(ValueError, match="format must be one of"):
         read_event_file(write_event_file(tmp_path / "a.raw", ev, width=W, height=H), format="bag")
     with pytest.raises(FileNotFoundError):
         read_event_file(tmp_path / "missing.raw")
+
+
+@pytest.mark.parametrize("name", ["real.aedat4", "real.raw", "real.dat", "real.h5"])
+def test_real_events_survive_every_format(tmp_path: Path, name: str) -> None:
+    """The shipped real DAVIS240C events (ns clock) come back rounded to whole microseconds, x/y/p identical."""
+    src = data_dir() / "ecd_shapes_rotation" / "events.txt"
+    if not src.is_file():
+        pytest.skip(f"real recording not found at {src}")
+    ev = read_events(src, width=240, height=180)
+    path = write_event_file(tmp_path / name, ev, width=240, height=180)
+    back = read_event_file(path)
+    for k in "xyp":
+        np.testing.assert_array_equal(getattr(back, k), getattr(ev, k), err_msg=k)
+    np.testing.assert_array_equal(back.t, np.rint(ev.t * 1e6) / 1e6)
+    assert np.abs(back.t - ev.t).max() <= 0.5e-6 + 1e-12  # rounding to the microsecond, nothing more

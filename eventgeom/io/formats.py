@@ -5,7 +5,8 @@ absolute times in seconds: the file's microsecond clock (AEDAT4: as stored; EVT/
 header's ``t0``; HDF5: plus ``t_offset``) divided by 1e6. Decoding of AEDAT4, EVT and DAT goes
 through ``faery`` (its Rust decoders and encoders); HDF5 (``events/{x,y,t,p}``, ``t`` in
 microseconds, optional ``t_offset`` and ``ms_to_idx`` as in DSEC) through ``h5py``, with
-``hdf5plugin`` imported when present for Blosc-compressed files. A file that is truncated, of
+``hdf5plugin`` imported when present for Blosc-compressed files; ECD text (``.txt``) through
+:func:`eventgeom.io.ecd.read_events`. A file that is truncated, of
 another format, or malformed raises :class:`~eventgeom.io.FormatError`.
 
 Entry points: :func:`read_event_file` (format from magic bytes, then extension),
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,12 +30,12 @@ __all__ = ["EVENT_FORMATS", "EventFileInfo", "detect_event_format", "event_file_
            "read_aedat4", "read_evt", "read_dat", "read_hdf5", "write_event_file"]
 
 #: Format names accepted by ``format=``: what :func:`detect_event_format` returns.
-EVENT_FORMATS = ("aedat4", "evt2", "evt2.1", "evt3", "dat", "hdf5")
+EVENT_FORMATS = ("aedat4", "evt2", "evt2.1", "evt3", "dat", "hdf5", "ecd")
 _AEDAT_MAGIC = b"#!AER-DAT4.0"
 _HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 _HEADER_MAX = 1 << 20  # bytes scanned for a Prophesee '%' header
 _EXT = {".aedat4": "aedat4", ".aedat": "aedat4", ".raw": "evt3", ".dat": "dat", ".h5": "hdf5",
-        ".hdf5": "hdf5", ".hdf": "hdf5"}
+        ".hdf5": "hdf5", ".hdf": "hdf5", ".txt": "ecd"}
 _EVT_WORD = {"evt2": 4, "evt2.1": 8, "evt3": 2}  # bytes per word of the EVT stream
 
 
@@ -151,7 +152,7 @@ def event_file_info(path: str | Path, *, format: str | None = None) -> EventFile
     """Format and sensor size of an event file, from its header (events are not decoded)."""
     path = Path(path)
     fmt = _check_format(path, format)
-    if fmt == "hdf5":
+    if fmt in ("hdf5", "ecd"):
         return EventFileInfo(fmt, None, None)
     decoder = _faery_decoder(path, fmt)
     w, h = decoder.dimensions()
@@ -176,8 +177,8 @@ def read_event_file(path: str | Path, *, format: str | None = None, t_start: flo
     Parameters
     ----------
     path : str or Path
-        An AEDAT4 (``.aedat4``), Prophesee EVT2/EVT2.1/EVT3 (``.raw``), Prophesee DAT (``.dat``)
-        or HDF5 (``.h5``/``.hdf5``, ``events/{x,y,t,p}``) file.
+        An AEDAT4 (``.aedat4``), Prophesee EVT2/EVT2.1/EVT3 (``.raw``), Prophesee DAT (``.dat``),
+        HDF5 (``.h5``/``.hdf5``, ``events/{x,y,t,p}``) or ECD text (``.txt``, ``t x y p``) file.
     format : str or None
         One of :data:`EVENT_FORMATS`; None detects it (:func:`detect_event_format`).
     t_start, t_end : float or None
@@ -199,6 +200,10 @@ def read_event_file(path: str | Path, *, format: str | None = None, t_start: flo
     path = Path(path)
     fmt = _check_format(path, format)
     t0, t1 = _time(t_start, "t_start"), _time(t_end, "t_end")
+    if fmt == "ecd":
+        from .ecd import read_events
+
+        return read_events(path, t_start=t0, t_end=t1)
     if fmt == "hdf5":
         return read_hdf5(path, t_start=t0, t_end=t1)
     if fmt == "aedat4":
@@ -291,7 +296,7 @@ def _faery_decoder(path: Path, fmt: str) -> Any:
         _reraise(path, fmt, exc)
 
 
-def _reraise(path: Path, fmt: str, exc: BaseException) -> None:
+def _reraise(path: Path, fmt: str, exc: BaseException) -> NoReturn:
     if isinstance(exc, FormatError) or (not isinstance(exc, Exception) and type(exc).__name__ != "PanicException"):
         raise exc
     raise FormatError(path, None, f"{fmt} decoder failed (truncated or malformed file?): {exc}") from exc
@@ -429,13 +434,15 @@ def write_event_file(path: str | Path, events: EventArray, *, width: int, height
     ----------
     path : str or Path
         Output file; the format comes from its extension unless ``format`` is given
-        (``.aedat4`` AEDAT4, ``.raw`` EVT3, ``.dat`` DAT2, ``.h5``/``.hdf5`` HDF5 DSEC layout).
+        (``.aedat4`` AEDAT4, ``.raw`` EVT3, ``.dat`` DAT2, ``.h5``/``.hdf5`` HDF5 DSEC layout, ``.txt``
+        ECD text).
     events : EventArray
         Sorted events; times are stored as whole microseconds (``round(t * 1e6)``, must be >= 0).
     width, height : int
         Sensor size in pixels; every event must lie inside.
     format : str or None
-        One of ``"aedat4"``, ``"evt2"``, ``"evt3"``, ``"dat"``, ``"hdf5"`` (EVT2.1 has no encoder).
+        One of ``"aedat4"``, ``"evt2"``, ``"evt3"``, ``"dat"``, ``"hdf5"``, ``"ecd"`` (EVT2.1 has no
+        encoder). ECD text keeps nanoseconds; the others store whole microseconds.
 
     Returns
     -------
@@ -449,8 +456,8 @@ def write_event_file(path: str | Path, events: EventArray, *, width: int, height
         if isinstance(v, bool) or int(v) != v or not 0 < v <= 65535:
             raise ValueError(f"{name} must be an integer in [1, 65535], found {v!r}")
     fmt = format if format is not None else _EXT.get(path.suffix.lower())
-    if fmt not in ("aedat4", "evt2", "evt3", "dat", "hdf5"):
-        raise ValueError(f"format must be one of aedat4, evt2, evt3, dat, hdf5 (or a known extension), "
+    if fmt not in ("aedat4", "evt2", "evt3", "dat", "hdf5", "ecd"):
+        raise ValueError(f"format must be one of aedat4, evt2, evt3, dat, hdf5, ecd (or a known extension), "
                          f"found {format!r} for {path.name}")
     us = np.rint(events.t * 1e6)
     if len(events) and (us.min() < 0 or events.x.min() < 0 or events.x.max() >= width
@@ -460,6 +467,11 @@ def write_event_file(path: str | Path, events: EventArray, *, width: int, height
     if np.any(np.diff(us) < 0):
         raise ValueError("events must be sorted by time")
     us = us.astype(np.int64)
+    if fmt == "ecd":
+        from .ecd import write_events
+
+        write_events(path, events)
+        return path
     if fmt == "hdf5":
         _write_hdf5(path, us, events)
         return path

@@ -331,6 +331,10 @@ def _run_fetch(args: Any) -> int:
         except OfflineError as exc:
             print(f"eventgeom data fetch: offline: {exc}", file=sys.stderr)
             return 2
+        except PermissionError as exc:
+            print(f"eventgeom data fetch: {name}: cannot write there ({exc}); pass --dest DIR or set "
+                  "EVENTGEOM_DATA", file=sys.stderr)
+            ok = False
         except (DownloadError, ValueError, OSError) as exc:
             print(f"eventgeom data fetch: {name}: {exc}", file=sys.stderr)
             ok = False
