@@ -170,7 +170,7 @@ def test_committed_wall_map():
     fit = m.plane()
     assert m.is_planar(1e-6)
     assert abs(abs(fit.n @ n_hdr) - 1) < 1e-8 and abs(abs(fit.d) - abs(d_hdr)) < 1e-6
-    from eventgeom.wallmap import load_map
+    from eventgeom.realdata.wallmap import load_map
 
     np.testing.assert_array_equal(load_map(WALL_MAP).segments, m.segments)
 
