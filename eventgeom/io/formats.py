@@ -139,8 +139,8 @@ def detect_event_format(path: str | Path) -> str:
         version = _evt_version(meta)
         if version is not None:
             return version
-        if ext == "dat" or "version" in meta:
-            return "dat"
+        if ext == "dat" or (ext not in ("evt3", "aedat4", "hdf5") and "version" in meta):
+            return "dat"  # a '.raw' header without an EVT version is an error, not DAT
         raise FormatError(path, None, "Prophesee header states no EVT version ('% evt 3.0' or '% format EVT3')")
     if ext is None:
         raise FormatError(path, None, f"unknown event file type: no known magic bytes (starts with {head[:12]!r}) "
