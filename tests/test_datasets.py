@@ -139,7 +139,7 @@ def test_resume_after_a_cut(tmp_path: Path, served: _Server) -> None:
     part = tmp_path / "ecd_demo.zip.part"
     assert part.stat().st_size == half
     out = fetch("demo", tmp_path, url=served.url, sha256=hashlib.sha256(served.payload).hexdigest(),
-                progress=False, log=_quiet(msgs))
+                progress=True, log=_quiet(msgs))  # the tqdm bar (on stderr) starting at the resume point
     assert served.requests == [None, f"bytes={half}-"]  # the second request asked only for the rest
     assert any(f"resuming at {half}" in m for m in msgs)
     assert len(read_events(out / "events.txt")) == 2000
