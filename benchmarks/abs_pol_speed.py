@@ -7,7 +7,7 @@ Batched: ``B`` independent instances concatenated into one ``(lines, obs)`` and 
 :func:`~eventgeom.solvers.abs_pol.abs_pol_batch` / ``abs_pol_minimal_batch`` (one row of slice
 indices per instance); the time reported is per instance.
 
-Targets (issue 3, this machine): ``abs_pol`` <= 600 us single, <= 300 us per instance batched;
+Targets: ``abs_pol`` <= 600 us single, <= 300 us per instance batched;
 ``abs_pol_minimal`` <= 100 us single, <= 30 us batched. The machine is shared: each entry is the
 median over ``--repeat`` timed calls (after a warm-up) of the wall time (``perf_counter``) and of
 the process CPU time (``process_time_ns``, less sensitive to other jobs preempting this one), and
@@ -22,7 +22,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
 import time
@@ -32,12 +31,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; no thread 
 
 import numpy as np  # noqa: E402
 
+from eventgeom import solvers as ap  # noqa: E402
+from eventgeom.experiments.templates import PROTOCOL, generated_core, imag_tol  # noqa: E402
 from eventgeom.simulate import reference_scene  # noqa: E402
 from eventgeom.solvers import stack_problems  # noqa: E402
 
-ap = importlib.import_module("eventgeom.solvers.abs_pol")  # the module, not the function
-
-PROTOCOL = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+IMAG_TOL = imag_tol()
 
 
 def median_us(f: Callable[[], object], repeat: int) -> tuple[float, float]:
@@ -78,15 +77,15 @@ def measure(repeat: int, batch: int, seed: int) -> dict[str, tuple[float, float]
     out["abs_pol single, refine=True"] = median_us(cyc(lambda a, b: ap.abs_pol(a, b, refine=True), probs),
                                                    max(repeat // 4, 5))
     out["abs_pol_minimal single"] = median_us(cyc(ap.abs_pol_minimal, mins), repeat)
-    core, corem = ap._core("abs_pol"), ap._core("abs_pol_minimal")
+    core, corem = generated_core("abs_pol"), generated_core("abs_pol_minimal")
     lines, obs = probs[0]
     data = core.pack(obs.slice_normal, lines.d[obs.slice_line])
     out["  core abs_pol.solve (1 instance, all roots)"] = median_us(lambda: core.solve(data), repeat)
-    out["  core abs_pol.solve (1 instance, real roots)"] = median_us(lambda: core.solve(data, ap.IMAG_TOL), repeat)
+    out["  core abs_pol.solve (1 instance, real roots)"] = median_us(lambda: core.solve(data, IMAG_TOL), repeat)
     l3, o3 = mins[0]
     data3 = corem.pack(o3.slice_normal, l3.d[o3.slice_line])
     out["  core abs_pol_minimal.solve (1 instance, all roots)"] = median_us(lambda: corem.solve(data3), repeat)
-    out["  core abs_pol_minimal.solve (1 instance, real roots)"] = median_us(lambda: corem.solve(data3, ap.IMAG_TOL),
+    out["  core abs_pol_minimal.solve (1 instance, real roots)"] = median_us(lambda: corem.solve(data3, IMAG_TOL),
                                                                             repeat)
     nb = max(repeat // 20, 3)
     L, O, rows = stack_problems(probs[:batch])
@@ -99,11 +98,11 @@ def measure(repeat: int, batch: int, seed: int) -> dict[str, tuple[float, float]
     datab = core.pack(np.stack([o.slice_normal for _, o in probs[:batch]]),
                       np.stack([li.d[o.slice_line] for li, o in probs[:batch]]))
     out[f"  core abs_pol.solve per instance (B={batch}, real roots)"] = per(
-        median_us(lambda: core.solve(datab, ap.IMAG_TOL), nb), batch)
+        median_us(lambda: core.solve(datab, IMAG_TOL), nb), batch)
     data3b = corem.pack(np.stack([o.slice_normal for _, o in mins[:batch]] * 5),
                         np.stack([li.d[o.slice_line] for li, o in mins[:batch]] * 5))
     out[f"  core abs_pol_minimal.solve per instance (B={bm}, real roots)"] = per(
-        median_us(lambda: corem.solve(data3b, ap.IMAG_TOL), nb), bm)
+        median_us(lambda: corem.solve(data3b, IMAG_TOL), nb), bm)
     return out
 
 
