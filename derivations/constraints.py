@@ -1,7 +1,7 @@
 """Symbolic derivation of the line constraints that every eventgeom solver uses.
 
-Model (the conventions of ``DESIGN.md``)
-----------------------------------------
+Model (the package conventions, README)
+---------------------------------------
 * Pinhole camera: a camera-frame point ``X_c`` has bearing ``h = X_c / z_c = (x, y, 1)`` in
   normalised coordinates and pixel ``u ~ K h``.
 * Pose world -> camera: ``X_c = R X_w + t``.

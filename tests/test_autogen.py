@@ -180,6 +180,30 @@ def test_unknown_problem():
         get_problem("nope")
 
 
+def test_template_pattern_matches_fill_arrays(results):
+    from derivations.autogen.report import spy, template_pattern
+
+    res = results["abs_pol_minimal"]
+    M = template_pattern(res)
+    rows, c0, c1 = res.template_shape
+    assert M.shape == (rows, c0 + c1)
+    # one True per filled entry (the fill positions are distinct), and C0 carries a full-rank pattern
+    assert M.sum() == len(res.c0_idx) + len(res.c1_idx)
+    assert M[:, :c0].any(axis=0).all() and M.any(axis=1).all()
+
+    class Axes:  # records the calls spy makes on a matplotlib axes
+        def __init__(self):
+            self.calls = []
+
+        def __getattr__(self, name):
+            return lambda *a, **k: self.calls.append(name)
+
+    ax = Axes()
+    assert np.array_equal(spy(res, ax, "minimal"), M) and {"spy", "axvline", "set_title"} <= set(ax.calls)
+    with pytest.raises(ValueError, match="coefficients stage"):
+        template_pattern(GeneratorResult(res.problem, res.options))
+
+
 def test_check_reports_histogram():
     from derivations.autogen.check import check
 
