@@ -314,3 +314,53 @@ def test_figures_carry_the_label():
         texts = [fig._suptitle.get_text() if fig._suptitle else ""] + [a.get_title() for a in fig.axes]
         assert any(LABEL in s.lower() for s in texts)
         plt.close(fig)
+
+
+def test_render_to_dir_builds_the_texture_with_the_maps_camera_offset(tmp_path, monkeypatch):
+    # the texture must be built along the same poses as the events: from the map itself (its
+    # camera offset), never from its bare plane
+    from eventgeom.realdata.render import run as run_mod
+
+    seen = []
+
+    def fake_cached_texture(rec, wall, params=None, cache=True, progress=False):
+        seen.append(render_trajectory(rec, wall, RenderParams(pose_smoothing=0.0)).camera_offset)
+        return make_texture(step_edge)
+
+    monkeypatch.setattr(run_mod, "cached_texture", fake_cached_texture)
+    rec = translating_rec(-0.8, 1.0, 1.0)
+    wmap = SimpleNamespace(plane_n=PLANE[0], plane_d=PLANE[1], camera_offset=np.array([0.01, 0.0, 0.0]))
+    meta = run_mod.render_to_dir(rec, wmap, 0.0, 0.5, tmp_path, RenderParams(shot_noise_rate=0.0),
+                                 progress=False, cache=False)
+    np.testing.assert_array_equal(seen, [[0.01, 0.0, 0.0]])
+    assert meta["camera_offset_m"] == [0.01, 0.0, 0.0] and meta["n_events"] == len(read_events(tmp_path / "events.txt"))
+
+
+@pytest.mark.slow
+def test_rendered_events_fit_the_map_like_the_real_events(tmp_path):
+    # what `python -m eventgeom realdata render` writes, over the real first 0.5 s, scored as the
+    # real events are: median distance (undistorted px) to the nearest map segment projected at the
+    # ground-truth pose with the map's camera offset. Measured: real 0.562 px, rendered 0.724 px
+    # (the remainder is a 0.3 px one-sided shift of the rendered edges, mostly OFF events, at the
+    # real events' spread); with the texture built from the bare plane (no offset) 2.29 px.
+    from eventgeom.paths import DataNotFoundError, dataset_dir
+
+    try:
+        dataset_dir()
+    except DataNotFoundError as e:
+        pytest.skip(str(e))
+    from eventgeom.io import load_ecd
+    from eventgeom.realdata.render import render_to_dir
+    from eventgeom.realdata.wallmap import event_distances, load_map
+
+    rec = load_ecd()
+    wmap = load_map()
+    render_to_dir(rec, wmap, 0.0, 0.5, tmp_path, seed=0, progress=False)
+    rendered = read_events(tmp_path / "events.txt")
+    recc = rec.with_camera_offset(wmap.camera_offset)
+    d_real, _ = event_distances(recc, wmap, rec.events)
+    d_rend, _ = event_distances(recc, wmap, rendered)
+    assert 0.8 < len(rendered) / len(rec.events) < 1.25  # same event rate (calibrated: 0.95 here)
+    assert np.median(d_rend) < np.median(d_real) + 0.25
+    assert np.median(d_rend) < 0.8
+    assert np.mean(d_rend < 2.0) > 0.75  # real: 93 %, rendered 84 %; from the bare plane: 44 %
