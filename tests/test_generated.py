@@ -195,3 +195,34 @@ def test_diff_is_trimmed(tmp_path):
     lines = text.splitlines()
     assert len(lines) == 31 and lines[-1].startswith("... ") and lines[0].startswith("---")
     assert diff(path.read_text(), path) == ""
+
+
+def test_generated_core_in_the_wrapper_engine():
+    # the study helper runs a core through the abs_pol engine: with the committed core and no polish
+    # it must give abs_pol's own raw-root pose (same engine, same frames), exactly
+    from eventgeom.experiments import templates as T
+    from eventgeom.simulate import reference_scene
+    from eventgeom.solvers import abs_pol
+
+    assert T.generated_core("abs_pol") is committed_abs_pol
+    with pytest.raises(ValueError, match="no generated core"):
+        T.generated_core("nope")
+    sc = reference_scene(np.random.default_rng(16), **T.PROTOCOL)
+    obs = sc.obs.window(0)
+    R, t = T.solve_with_core(committed_abs_pol, sc.lines, obs, polish_steps=0)
+    best = abs_pol(sc.lines, obs, polish_steps=0)[0]
+    assert np.array_equal(R, best.R) and np.array_equal(t, best.t)
+    Q0 = T.main_frame()
+    assert np.allclose(Q0 @ Q0.T, np.eye(3), atol=1e-12) and 0 < T.imag_tol() < 1e-3
+
+
+def test_stability_study_on_a_few_instances():
+    # noise-free: the best pose is exact to ~1e-12 rad in nearly every instance (benchmarks/stability.py
+    # measures < 0.1 % above 1e-6 over 10,000); on 6 instances the median must be far below -10
+    from eventgeom.experiments.templates import instance_pair, run_stability
+
+    res = run_stability(6, seed=3, near180_frac=0.5)
+    s = res.summary()
+    assert s["n"] == 6 and s["median_log10_rot_err"] < -10 and s["minimal_found_frac"] >= 5 / 6
+    near, a, b = instance_pair(3, 0, 0.5)
+    assert near == bool(res.near180[0]) and len(b[0].d) == 3 and 4 <= len(a[0].d) <= 12
