@@ -146,10 +146,11 @@ def run_demo(args: argparse.Namespace) -> int:
           f"{NOISY['time_noise'] * 1e3:g} ms; {NOISY['n_lines']} lines, {NOISY['n_events']} events per line and "
           f"window, {NOISY['n_samples']} windows over {NOISY['max_time']:g} s (seed {args.seed}) ==")
     print("What real data looks like: errors are now set by the noise, not by the solvers' arithmetic.")
-    _demo_tables(noisy, args.repeat)
+    repeat_noisy = min(args.repeat, 5)  # larger problems: fewer timing calls keep the demo fast
+    _demo_tables(noisy, repeat_noisy)
     print("\nErrors: rotation = largest angle between corresponding columns (the reference's), "
           "t = |t - t^|/|t|, velocities = |x - x^|/(|x| + |x^|). Times: median of "
-          f"{args.repeat} calls.")
+          f"{args.repeat} calls ({repeat_noisy} on the noisy scene).")
     return 0
 
 
