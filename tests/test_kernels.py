@@ -461,7 +461,7 @@ def _pol_candidates_both(core_name, d, m, n, G, W, frames, polish_steps, weighte
     verify = np.full(len(d), -1.0) if sig2 is None else np.maximum(sig2, ap.SIGMA2_FLOOR)
     large = ap.LARGE_ROOT_POLISHED if polish_steps > 0 else ap.LARGE_ROOT
     args = (s, frames, d, m, n, G, W, ap.ORTH_WEIGHT**2, ap.IMAG_TOL, 3, polish_steps, weighted, ap.DEDUP_TOL,
-            large, verify, ap.CHI2_REDO)
+            large, verify, ap.CHI2_REDO, *ap._mirror_axes(d))
     out = _kernels.pol_candidates(*args)
     # second pass wanted: a root larger than ``large`` (complex modulus) or at infinity, or no root
     # at all (verification aside: the chi^2 of these instances' true rotations is ~1, far below 1000)

@@ -696,7 +696,7 @@ def _translation_cost(R, d, m, n, G, W, w2, out_orth, out_var):  # pragma: no co
 
 @jit
 def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polish_steps, weighted,
-                   dedup_tol, large_root, sig2, chi2_redo):  # pragma: no cover - compiled
+                   dedup_tol, large_root, sig2, chi2_redo, mirror_N, mirror):  # pragma: no cover - compiled
     """Candidates of the polynomial pose solvers from the complex Cayley roots of each frame.
 
     Parameters
@@ -712,6 +712,9 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
         Event noise variance estimates; where ``>= 0`` the best candidate is verified: a mean
         normalised orthogonality chi^2 ``sum_s r_s^2 / (sig2 |W_s' R d_s|^2) / S``
         (over the slices with ``n_s != 0``) above ``chi2_redo``, or no valid candidate, sets ``redo``.
+    mirror_N : (B, 3); mirror : bool (B,)
+        Where ``mirror``, every candidate ``R`` also gives ``R Rot_N(180 deg)`` (``N = mirror_N``): the
+        mirror pose of planar line directions, which the orthogonality residuals cannot tell apart.
 
     Returns
     -------
@@ -722,7 +725,8 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
     """
     B, F, N = roots.shape[0], roots.shape[1], roots.shape[2]
     S = d.shape[1]
-    K = F * N
+    K0 = F * N
+    K = 2 * K0  # root candidates, then their mirrors
     R_out = np.zeros((B, K, 3, 3))
     t_out = np.zeros((B, K, 3))
     c_out = np.full((B, K), np.inf)
@@ -744,6 +748,9 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
         # 3. real roots: relative imaginary part <= imag_tol, else the n_fallback most real ones
         nkeep = 0
         n_fin = 0
+        for q in range(K0, K):
+            keep[q] = False
+            rel[q] = np.inf
         for f in range(F):
             for j in range(N):
                 q = f * N + j
@@ -770,23 +777,32 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
         if n_fin == 0:
             redo[bi] = True
         if nkeep == 0 and n_fallback > 0:
-            order = np.argsort(rel, kind="mergesort")
+            order = np.argsort(rel[:K0], kind="mergesort")
             for q in order[:n_fallback]:
                 keep[q] = np.isfinite(rel[q])
-        # rotation, polish, translation and cost of every kept root
+        Fm = np.empty((3, 3))
+        for i in range(3):
+            for j in range(3):
+                Fm[i, j] = 2.0 * mirror_N[bi, i] * mirror_N[bi, j] - (1.0 if i == j else 0.0)
+        # rotation, polish, translation and cost of every kept root (and of its mirror)
         for q in range(K):
             ck[q] = np.inf
             condk[q] = np.inf
             tk[q] = 0.0
+            if q >= K0:
+                keep[q] = mirror[bi] and keep[q - K0]
             if not keep[q]:
                 Rk[q] = np.eye(3)
                 continue
-            f, j = q // N, q % N
-            for i in range(3):
-                sr[i] = roots[bi, f, j, i].real
-            R = mm3(_cayley_R(sr), frames[f])
-            if polish_steps > 0:
-                R = _polish(R, d[bi], n[bi], W[bi], polish_steps, weighted)
+            if q >= K0:
+                R = mm3(Rk[q - K0], Fm)
+            else:
+                f, j = q // N, q % N
+                for i in range(3):
+                    sr[i] = roots[bi, f, j, i].real
+                R = mm3(_cayley_R(sr), frames[f])
+                if polish_steps > 0:
+                    R = _polish(R, d[bi], n[bi], W[bi], polish_steps, weighted)
             if not np.all(np.isfinite(R)):
                 keep[q] = False
                 Rk[q] = np.eye(3)

@@ -24,6 +24,14 @@ one orthogonality row and two independent collinearity rows (its events lie on o
 **2 events each** (18 >= 17 equations) are needed; 5 lines give 15 < 17 and a null space of
 dimension >= 3. More slices of the same lines at the same instant add no independent equation
 (noise-free). All slices of ``obs`` are treated as one instant: pass ``obs.window(k)``.
+
+Planar maps
+-----------
+When the lines lie on one plane (``Plane.planarity`` <= ``PLANAR_TOL``, :mod:`._planar`) the 3D system
+loses rank: the planar linear method (a line homography, **4 lines** with 2 events each) gives ``R``
+and its mirror through the plane; both are ranked with the 3D method's candidates (when its system has
+full rank) by cheirality, then cost. Slices whose events do not determine an event plane are dropped
+(:func:`~._common.usable_slices`, counted in ``SolveInfo.detail["dropped_slices"]``).
 """
 
 from __future__ import annotations
@@ -42,14 +50,78 @@ from ._common import (
     _kernels,  # compiled, imported on first use
     check_problem,
     cheirality_order,
+    drop_unusable,
     pose_condition,
+    pose_scores,
     rank_poses,
     refine_pose,
+    translations_lsq,
 )
+from ._planar import MIN_LINES_PLANAR, PLANAR_SEED_TOL, fit_plane, planar_pose
+from ._verdict import pose_verdict
 
-__all__ = ["abs_lin", "MIN_LINES"]
+__all__ = ["abs_lin", "MIN_LINES", "MIN_LINES_PLANAR"]
 
 MIN_LINES = 6
+
+
+def _candidates(lines: Lines3D, obs: Observations, normalize: bool, w2: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """Candidate poses of the 3D and (for planar maps) the planar method: ``Rs, ts, costs, front, detail``."""
+    used = obs.lines_used
+    ev_per_line = np.bincount(obs.slice_line[obs.event_slice], minlength=len(lines))[used]
+    n_lines = int(np.count_nonzero(ev_per_line >= 2))
+    plane = fit_plane(lines, used)
+    detail: dict[str, Any] = {"planar": plane.is_planar, "planarity": plane.planarity,
+                              "plane": (plane.normal, plane.offset), "n_lines": n_lines}
+    Rs, ts, costs, front, method = [], [], [], [], []
+    why = []
+    seed = plane.planarity <= PLANAR_SEED_TOL
+    if n_lines >= MIN_LINES:
+        status, R3, t3, c3, f3, sv = _kernels.abs_lin_solve(
+            lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice, obs.event_bearing,
+            used, bool(normalize), w2)
+        detail["singular_values"] = sv
+        detail["null_space_condition"] = float(sv[0] / sv[16]) if sv[16] > 0 else float("inf")
+        if status == _kernels.CONCURRENT:
+            raise DegenerateError("abs_lin: all lines pass through one point: the pose is not determined")
+        if status == _kernels.OK:
+            fin = np.isfinite(c3)
+            Rs.append(R3[fin]), ts.append(t3[fin]), costs.append(c3[fin]), front.append(f3[fin])
+            method.append(np.zeros(int(fin.sum()), np.int64))
+            if not fin.any():
+                why.append("the collinearity rows do not determine the translation (lines concurrent with "
+                           "the camera centre?)")
+        elif not plane.is_planar:
+            why.append("the linear system is rank deficient (null space of dimension > 1): lines parallel, "
+                       "concurrent or too few")
+    elif not plane.is_planar:
+        raise DegenerateError(f"abs_lin needs at least {MIN_LINES} distinct lines with >= 2 events each "
+                              f"({MIN_LINES_PLANAR} if they are coplanar); found {n_lines}")
+    if plane.is_planar and n_lines < MIN_LINES_PLANAR:
+        raise DegenerateError(f"abs_lin needs at least {MIN_LINES_PLANAR} coplanar lines with >= 2 events "
+                              f"each; found {n_lines}")
+    if seed and n_lines >= MIN_LINES_PLANAR:
+        Rp, _, cond = planar_pose(lines, obs, plane)
+        detail["planar_condition"] = cond
+        if cond <= 1e10:
+            tp = translations_lsq(lines, obs, Rp)
+            fin = np.all(np.isfinite(tp), axis=1)
+            if fin.any():
+                cp, fp = pose_scores(lines, obs, Rp[fin], tp[fin], np.sqrt(w2))
+                Rs.append(Rp[fin]), ts.append(tp[fin]), costs.append(cp), front.append(fp)
+                method.append(np.ones(int(fin.sum()), np.int64))
+            elif plane.is_planar:
+                why.append("the collinearity rows do not determine the translation")
+        elif plane.is_planar:
+            why.append(f"the planar line homography is not determined (condition {cond:.3g}): fewer than "
+                       f"{MIN_LINES_PLANAR} lines in general position on the plane (three concurrent or parallel?)")
+    if not Rs or sum(len(c) for c in costs) == 0:
+        raise DegenerateError("abs_lin: " + ("; ".join(why) or "no candidate pose"))
+    detail["method"] = np.concatenate(method)
+    return (np.concatenate(Rs), np.concatenate(ts), np.concatenate(costs), np.concatenate(front), detail)
+
+
 def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info: bool = False,
             orth_weight: float = ORTH_WEIGHT, normalize: bool = True) -> Any:
     """Linear absolute pose (R, t) from one instant's slices and events.
@@ -65,50 +137,57 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
     return_info : bool
         Also return a :class:`~eventgeom.solvers.SolveInfo`; its ``condition`` is
         :func:`~eventgeom.solvers._common.pose_condition` of the best pose (the linear system's own
-        condition number is ``detail["null_space_condition"]``).
+        condition number is ``detail["null_space_condition"]``), ``reliable`` / ``reasons`` the
+        verdict (:mod:`eventgeom.solvers._verdict`); ``detail`` also holds ``planar``,
+        ``planarity``, ``plane``, ``dropped_slices`` and the pose ``covariance`` (6, 6).
     orth_weight : float
         Weight of the orthogonality rows in the ranking cost and the polish.
     normalize : bool
         Solve the linear system in a conditioned world frame (origin at the lines' least-squares
         meeting point, unit RMS distance; default), which makes the linear estimate independent of
-        the world origin and unit and much more accurate under noise (reference protocol, no
-        refinement: 0.083 vs 0.49 degrees median). ``False`` is the reference's method as is.
+        the world origin and unit and much more accurate under noise. ``False`` is the reference's
+        method as is.
 
     Returns
     -------
     list of Pose
-        Both rotation candidates of ``E`` with their least-squares ``t``, best first by the pose
-        cost (the first one polished when ``refine``). ``(poses, info)`` with ``return_info``.
+        The rotation candidates (the twisted pair of ``E``; for planar maps also the planar method's
+        pose and its mirror) with their least-squares ``t``, best first by cheirality then pose cost
+        (the first one polished when ``refine``). ``(poses, info)`` with ``return_info``.
 
     Raises
     ------
     DegenerateError
-        Fewer than 6 distinct lines with >= 2 events, or a rank-deficient system (e.g.
-        parallel or concurrent lines).
+        Fewer than 6 distinct lines with >= 2 events (4 if coplanar), or a system that does not
+        determine the pose (e.g. parallel or concurrent lines).
     """
-    check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES)
-    status, Rs, ts, costs, front, sv = _kernels.abs_lin_solve(
-        lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice, obs.event_bearing,
-        obs.lines_used, bool(normalize), float(orth_weight) ** 2)
-    if status == _kernels.CONCURRENT:
-        raise DegenerateError("abs_lin: all lines pass through one point: the pose is not determined")
-    cond = float(sv[0] / sv[16]) if sv[16] > 0 else float("inf")
-    if status == _kernels.RANK_DEFICIENT:
-        raise DegenerateError("abs_lin: the linear system is rank deficient (null space of "
-                              "dimension > 1): lines parallel, concurrent or too few")
-    fin = np.isfinite(costs)
-    if not fin.any():
-        raise DegenerateError("abs_lin: the collinearity rows do not determine the translation "
-                              "(lines concurrent with the camera centre?)")
-    order = [int(i) for i in cheirality_order(costs, front) if fin[i]]
+    check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES_PLANAR)
+    obs, dropped = drop_unusable(obs, "abs_lin")
+    check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES_PLANAR)
+    w2 = float(orth_weight) ** 2
+    Rs, ts, costs, front, detail = _candidates(lines, obs, normalize, w2)
+    order = cheirality_order(costs, front)
     poses = [Pose._unchecked(Rs[i], ts[i]) for i in order]
-    costs = costs[order]
+    costs, method = costs[order], detail["method"][order]
     if refine:
-        poses[0] = refine_pose(lines, obs, poses[0], orth_weight)
+        # the best candidate of each method (3D, planar): for nearly planar maps the 3D system is
+        # ill-conditioned and the planar one approximate, so either may start in the right basin
+        first = [int(np.flatnonzero(method == k)[0]) for k in np.unique(method)]
+        for i in first:
+            poses[i] = refine_pose(lines, obs, poses[i], orth_weight)
         poses, costs = rank_poses(lines, obs, poses, orth_weight)
     if return_info:
         # the reported condition is the pose's sensitivity to the events (meaningful in every
         # degenerate configuration); the linear system's own conditioning is kept in ``detail``
-        pc = pose_condition(lines, obs, poses[0])
-        return poses, SolveInfo(costs, pc, 2, {"singular_values": sv, "null_space_condition": cond})
+        f0 = float(pose_scores(lines, obs, poses[0].R[None], poses[0].t[None], orth_weight)[1][0])
+        v = pose_verdict(lines, obs, poses[0], f0)
+        detail.update(dropped_slices=dropped, covariance=v.covariance, rotation_bound_deg=v.rotation_bound_deg,
+                      translation_bound=v.translation_bound, sigma=v.sigma)
+        reasons = v.reasons
+        if detail["planar"] and detail["n_lines"] < MIN_LINES:
+            reasons += (f"weak geometry: {detail['n_lines']} coplanar lines; below {MIN_LINES} the planar linear "
+                        "estimate is poorly conditioned and its refinement may stop in a wrong minimum (abs_pol "
+                        "is global)",)
+        return poses, SolveInfo(costs, pose_condition(lines, obs, poses[0]), len(Rs), detail, not reasons,
+                                reasons)
     return poses

@@ -102,15 +102,20 @@ from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import (
+    MIN_FRONT,
     ORTH_WEIGHT,
     SolveInfo,
     _kernels,  # compiled, imported on first use
     check_problem,
     cheirality_order,
+    drop_unusable,
     front_fractions,
     pose_scores,
     refine_pose,
+    usable_slices,
 )
+from ._planar import MIRROR_TOL
+from ._verdict import fit_noise, pose_verdict
 
 __all__ = ["abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult"]
 
@@ -136,6 +141,9 @@ SIGMA2_FLOOR = 1e-20
 #: times the lowest of them (plus 1e-12 per event, ~1e-3 px: ties of exact poses are all polished):
 #: they start far from any better minimum.
 REFINE_COST_RATIO = 100.0
+#: A best candidate whose pose cost exceeds this many times the plane fits' event noise variance per
+#: event is implausible and triggers the second pass (a true pose: about 1).
+COST_REDO = 9.0
 #: Two candidate rotations closer than this (Frobenius) are one.
 DEDUP_TOL = 1e-6
 
@@ -255,7 +263,7 @@ def _roots(core: ModuleType, n: Array, d: Array, Qs: Array, imag_tol: float | No
 
 def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float, frames: Array,
             imag_tol: float, polish_steps: int, W: Array | None = None, weighted: bool = False,
-            sig2: Array | None = None, n_fallback: int = 3) -> BatchResult:
+            sig2: Array | None = None, n_fallback: int = 3, force: bool = False) -> BatchResult:
     """Solve B instances: d, m, n (B, S, 3), G (B, S, 3, 3) scatter roots (zero rows pad slices).
 
     ``frames`` (4, 3, 3): rotations with orthonormal quaternions; the first is the main frame, the
@@ -263,7 +271,7 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     the normal covariance shapes ``C_s = W_s W_s'`` (weights of the polish when ``weighted``);
     ``sig2`` (B,): event noise variance estimate; with both, a best candidate whose orthogonality
     residuals are implausibly large for that noise triggers the second pass too (verification,
-    module docstring step 2). Steps 3-6 run in the compiled
+    module docstring step 2); ``force``: run the second pass for every instance. Steps 3-6 run in the compiled
     :func:`eventgeom.solvers._kernels.pol_candidates`.
     """
     core = _core(core_name)
@@ -274,15 +282,17 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     verify = np.full(B, -1.0) if (W is None or sig2 is None) else np.maximum(sig2, SIGMA2_FLOOR)
     large = LARGE_ROOT_POLISHED if polish_steps > 0 else LARGE_ROOT
 
+    mN, mirror = _mirror_axes(d)
+
     def candidates(s: Array, idx: NDArray[np.intp] | None, Qs: Array) -> BatchResult:
         sub = (lambda x: x) if idx is None else (lambda x: x[idx])
         return BatchResult(*_kernels.pol_candidates(
             s, Qs, sub(d), sub(m), sub(n), sub(G), sub(Wk), w * w, imag_tol, n_fallback, polish_steps,
-            weighted, DEDUP_TOL, large, sub(verify), CHI2_REDO))
+            weighted, DEDUP_TOL, large, sub(verify), CHI2_REDO, sub(mN), sub(mirror)))
 
     s = _roots(core, n, d, frames[:1], imag_tol, n_fallback)  # (B, 1, N, 3); NaN: not real
     res = candidates(s, None, frames[:1])
-    bad = res.second_pass  # here: which instances need the second pass
+    bad = res.second_pass | force  # here: which instances need the second pass
     if not bad.any():
         return res
     # second pass for the instances that need it: the main frame's roots plus three more frames
@@ -301,6 +311,19 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     out.R[redo, :k2], out.t[redo, :k2], out.cost[redo, :k2] = r2.R, r2.t, r2.cost
     out.valid[redo, :k2], out.cond[redo, :k2], out.n_real[redo] = r2.valid, r2.cond, r2.n_real
     return out
+
+
+def _mirror_axes(d: Array) -> tuple[Array, NDArray[np.bool_]]:
+    """Per instance, the normal ``N`` (B, 3) of the best-fit plane of the slices' directions ``d``
+    (B, S, 3; zero rows pad) and whether they lie within :data:`~._planar.MIRROR_TOL` (RMS sine) of it:
+    then ``R`` and ``R Rot_N(180 deg)`` have (nearly) the same orthogonality residuals and both are
+    candidates (the mirror pose of a planar map, :mod:`eventgeom.solvers._planar`)."""
+    nrm = np.linalg.norm(d, axis=-1, keepdims=True)
+    dn = d / np.where(nrm > 0, nrm, 1.0)
+    _, sv, Vt = np.linalg.svd(dn, full_matrices=False)
+    count = np.maximum(np.count_nonzero(nrm[..., 0] > 0, axis=-1), 1)
+    rms = sv[:, -1] / np.sqrt(count) if sv.shape[-1] == 3 else np.zeros(len(d))
+    return np.ascontiguousarray(Vt[:, -1]), rms <= MIRROR_TOL
 
 
 # ---------------------------------------------------------------------------- checks
@@ -328,6 +351,25 @@ def _check_common(lines: Any, obs: Any, solver: str, imag_tol: float, polish_ste
         raise ValueError(f"{solver}: imag_tol must be finite and >= 0, found {imag_tol!r}")
     if int(polish_steps) != polish_steps or polish_steps < 0:
         raise ValueError(f"{solver}: polish_steps must be an integer >= 0, found {polish_steps!r}")
+
+
+def _checked(lines: Lines3D, obs: Observations, run: Any, w: float) -> BatchResult:
+    """``run(False)``, and ``run(True)`` (the second pass in every frame) when its best candidate fails
+    cheirality or its cost is implausible for the event noise of the plane fits
+    (> :data:`COST_REDO` x ``sigma^2`` per event): the main frame can lose the right root."""
+    res = run(False)
+    if res.second_pass[0]:
+        return res
+    k = int(np.count_nonzero(res.valid[0]))
+    if k == 0:
+        return run(True)
+    cost, front = pose_scores(lines, obs, res.R[0, :k], res.t[0, :k], w)
+    best = int(cheirality_order(cost, front)[0])
+    s2, dof = fit_noise(obs)
+    implausible = dof > 0 and cost[best] > COST_REDO * max(s2, SIGMA2_FLOOR) * obs.n_events
+    if front[best] < MIN_FRONT or implausible:
+        return run(True)
+    return res
 
 
 def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w: float,
@@ -364,10 +406,15 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         conds = conds[kept]
     if not return_info:
         return poses
+    f0 = float(pose_scores(lines, obs, poses[0].R[None], poses[0].t[None], w)[1][0])
+    v = pose_verdict(lines, obs, poses[0], f0)
     info = SolveInfo(costs=np.asarray(costs, float), condition=float(conds[0]),
                      n_candidates=int(res.n_real[0]),
                      detail={"translation_conditions": np.asarray(conds),
-                             "second_pass": bool(res.second_pass[0]), **extra})
+                             "second_pass": bool(res.second_pass[0]), "covariance": v.covariance,
+                             "rotation_bound_deg": v.rotation_bound_deg, "translation_bound": v.translation_bound,
+                             "sigma": v.sigma, **extra},
+                     reliable=v.reliable, reasons=v.reasons)
     return poses, info
 
 
@@ -431,12 +478,18 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
     (ties). Four or more lines in general position determine it.
     """
     _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
+    obs, dropped = drop_unusable(obs, "abs_pol")
+    _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
     d, m, n, G, W, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
     _check_geometry(sv_d, sv_n, fdof, "abs_pol")
-    res = _engine("abs_pol", d[None], m[None], n[None], G[None], w=orth_weight,
-                  frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps,
-                  W=W[None], weighted=weighted, sig2=_sigma2(fres, fdof)[None])
-    return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol", {})
+
+    def run(force: bool) -> BatchResult:
+        return _engine("abs_pol", d[None], m[None], n[None], G[None], w=orth_weight, frames=_frames(rng),
+                       imag_tol=imag_tol, polish_steps=polish_steps, W=W[None], weighted=weighted,
+                       sig2=_sigma2(fres, fdof)[None], force=force)
+
+    res = _checked(lines, obs, run, orth_weight)
+    return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol", {"dropped_slices": dropped})
 
 
 def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, return_info: bool = False, *,
@@ -475,12 +528,19 @@ def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, ret
     if obs.n_slices != 3 or len(set(obs.slice_line.tolist())) != 3:
         raise DegenerateError("abs_pol_minimal needs exactly 3 slices of 3 distinct lines; found "
                               f"{obs.n_slices} slices of {np.unique(obs.slice_line).size} lines")
+    bad = np.flatnonzero(~usable_slices(obs))
+    if bad.size:
+        raise DegenerateError(f"abs_pol_minimal: the events of slice(s) {bad.tolist()} do not determine an "
+                              "event plane (all at one point, or a line through the camera centre)")
     d, m, n, G, _, _, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
     _check_geometry(sv_d, sv_n, fdof, "abs_pol_minimal")
-    res = _engine("abs_pol_minimal", d[None], m[None], n[None], G[None], w=orth_weight,
-                  frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps)
-    return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol_minimal",
-                   {})
+
+    def run(force: bool) -> BatchResult:
+        return _engine("abs_pol_minimal", d[None], m[None], n[None], G[None], w=orth_weight,
+                       frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps, force=force)
+
+    res = _checked(lines, obs, run, orth_weight)
+    return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol_minimal", {"dropped_slices": 0})
 
 
 def _batch_arrays(lines: Lines3D, obs: Observations, slices: Any, k: int | None, solver: str

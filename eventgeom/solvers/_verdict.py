@@ -1,0 +1,125 @@
+"""Whether a pose can be trusted: the rule a user excludes results by.
+
+A pose is *reliable* unless one of these holds (each adds a reason to ``SolveInfo.reasons``):
+
+* ``cheirality``: fewer than :data:`~._common.MIN_FRONT` of its events lie in front of the camera;
+* ``residual``: its events' RMS distance to their projected lines exceeds :data:`RESIDUAL_MAX` times
+  the event noise estimated from the event-plane fits (the data disagree with the pose);
+* ``rotation bound`` / ``translation bound``: the 3-sigma bound of its covariance
+  ``sigma^2 (J'J)^-1`` (``J``: every event's distance in the left perturbation ``R <- exp([d]x) R``
+  and ``t``; ``sigma^2`` the larger of the residual and plane-fit noise estimates) exceeds
+  :data:`ROTATION_BOUND_DEG` degrees, or :data:`TRANSLATION_BOUND_REL` times the distance to the lines
+  (near-degenerate geometry: parallel, concurrent, or coplanar with the camera centre).
+
+Measurements behind the bounds: ``notes/reliability.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geometry import Pose
+from ..lines import Lines3D
+from ..observations import Observations
+
+__all__ = ["Verdict", "pose_verdict", "fit_noise", "RESIDUAL_MAX", "ROTATION_BOUND_DEG", "TRANSLATION_BOUND_REL"]
+
+Array = NDArray[np.float64]
+
+#: Largest plausible ratio of the pose's RMS event distance to the plane fits' noise estimate.
+RESIDUAL_MAX = 3.0
+#: Largest 3-sigma rotation bound (degrees) of a reliable pose.
+ROTATION_BOUND_DEG = 2.0
+#: Largest 3-sigma translation bound of a reliable pose, relative to the distance to the lines.
+TRANSLATION_BOUND_REL = 0.1
+#: Noise floor (normalised coordinates): below it the data are treated as noise-free.
+SIGMA_FLOOR = 1e-9
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Reliability of one pose (see the module docstring).
+
+    Attributes
+    ----------
+    reliable : bool
+    reasons : tuple of str
+        Empty when reliable.
+    covariance : ndarray, shape (6, 6)
+        Of ``(delta, t)`` (left rotation perturbation in radians, translation in world units).
+    sigma : float
+        Event noise used, normalised coordinates (multiply by the focal length for pixels).
+    rotation_bound_deg, translation_bound : float
+        3-sigma bounds (``inf`` when the geometry does not determine the pose).
+    front : float
+        Fraction of events in front of the camera.
+    residual_ratio : float
+        Pose RMS distance over the plane fits' noise (``nan`` without an estimate).
+    """
+
+    reliable: bool
+    reasons: tuple[str, ...]
+    covariance: Array
+    sigma: float
+    rotation_bound_deg: float
+    translation_bound: float
+    front: float
+    residual_ratio: float
+
+
+def fit_noise(obs: Observations) -> tuple[float, float]:
+    """Event noise from the event-plane fits: ``(sigma^2, dof)``.
+
+    ``sigma^2 = sum_e (h_e . n_s / |n_s,xy|)^2 / sum_s (k_s - 2)`` in normalised coordinates^2 (each
+    slice's line has two parameters); ``dof = 0`` (and ``nan``) when no slice has 3 or more events.
+    """
+    n = obs.slice_normal[obs.event_slice]
+    dist = np.einsum("ei,ei->e", obs.event_bearing, n) / np.hypot(n[:, 0], n[:, 1])
+    dof = float(np.sum(np.maximum(obs.events_per_slice() - 2, 0)))
+    if dof <= 0:
+        return float("nan"), 0.0
+    return float(dist @ dist / dof), dof
+
+
+def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) -> Verdict:
+    """The verdict of ``pose`` on one instant's observations (module docstring).
+
+    ``front``: its cheirality fraction (from :func:`~._common.pose_scores`)."""
+    from ._common import MIN_FRONT, _residuals_jacobian
+
+    r, J = _residuals_jacobian(lines, obs, pose.R, pose.t, 0.0)
+    E = obs.n_events
+    r, J = r[:E], J[:E]
+    s2_fit, dof_fit = fit_noise(obs)
+    dof = max(E - 6, 1)
+    s2_pose = float(r @ r) / dof
+    reasons = []
+    if not front >= MIN_FRONT:
+        reasons.append(f"cheirality: {100 * (1 - front):.0f} % of the events are behind the camera")
+    ratio = float("nan")
+    if dof_fit > 0:
+        ratio = float(np.sqrt(s2_pose / max(s2_fit, SIGMA_FLOOR**2)))
+        if ratio > RESIDUAL_MAX and s2_pose > SIGMA_FLOOR**2:
+            reasons.append(f"residual: the events lie {ratio:.1f} times farther from the projected lines than "
+                           f"the event-plane fits' noise")
+    s2 = max(s2_pose, s2_fit if dof_fit > 0 else 0.0, SIGMA_FLOOR**2)
+    JtJ = J.T @ J
+    w, V = np.linalg.eigh(JtJ)
+    if not np.all(np.isfinite(w)) or w[0] <= 1e-13 * max(w[-1], 1e-300):
+        cov = np.full((6, 6), np.inf)
+        rb = tb = float("inf")
+    else:
+        cov = s2 * (V / w) @ V.T
+        rb = float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
+        tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[3:, 3:])[-1], 0.0)))
+    depth = float(np.linalg.norm(pose.transform(lines.closest_points()[obs.lines_used]).mean(axis=0)))
+    if not rb <= ROTATION_BOUND_DEG:
+        reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
+                       "degenerate or too few events)")
+    if not tb <= TRANSLATION_BOUND_REL * max(depth, 1e-300):
+        reasons.append(f"translation bound: 3 sigma = {tb:.3g} > {TRANSLATION_BOUND_REL} x the distance to the "
+                       f"lines ({depth:.3g})")
+    return Verdict(not reasons, tuple(reasons), cov, float(np.sqrt(s2)), rb, tb, float(front), ratio)
