@@ -37,14 +37,11 @@ def test_planar_scene_is_planar_in_a_world_frame_of_its_own():
 
 def test_noise_free_every_pose_solver_exact_on_500_planar_scenes():
     worst = {"abs_lin": 0.0, "abs_pol": 0.0, "abs_pol_minimal": 0.0}
-    angles = []
     for seed in range(500):
         sc = _scene(seed, pixel_noise=0.0, n_samples=1)
         w0 = sc.obs.window(0)
-        angles.append(sc.pose)
-        for name, f in (("abs_lin", lambda: abs_lin(sc.lines, w0, refine=False)),
-                        ("abs_pol", lambda: abs_pol(sc.lines, w0))):
-            worst[name] = max(worst[name], geodesic_error_deg(sc.pose.R, f()[0].R))
+        for name, p in (("abs_lin", abs_lin(sc.lines, w0, refine=False)[0]), ("abs_pol", abs_pol(sc.lines, w0)[0])):
+            worst[name] = max(worst[name], geodesic_error_deg(sc.pose.R, p.R))
         # three coplanar lines: several exact poses (mirror pairs); the truth is among them
         sub = w0.subset(w0.lines_used[:3])
         errs = [geodesic_error_deg(sc.pose.R, p.R) for p in abs_pol_minimal(sc.lines, sub)]
@@ -119,8 +116,8 @@ def test_planar_results_do_not_depend_on_the_world_frame():
         k = 10.0
         seg = k * (sc.segments @ Q.T + o)
         lines2 = Lines3D.from_endpoints(seg[:, 0], seg[:, 1])
-        for f in (lambda L: abs_lin(L, w0), lambda L: abs_pol(L, w0, refine=True)):
-            p1, p2 = f(sc.lines)[0], f(lines2)[0]
+        for f in (abs_lin, lambda L, o: abs_pol(L, o, refine=True)):
+            p1, p2 = f(sc.lines, w0)[0], f(lines2, w0)[0]
             # X_c = R X + t = R Q' (X2 / k - o) + t
             assert geodesic_error_deg(p1.R @ Q.T, p2.R) < 1e-6
 

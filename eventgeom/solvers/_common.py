@@ -81,12 +81,20 @@ class SolveInfo:
         Candidates considered before ranking (e.g. real roots, rotation hypotheses).
     detail : dict
         Solver-specific extras.
+    reliable : bool
+        The verdict on the best solution: ``False`` when one of ``reasons`` holds (cheirality,
+        implausible residual, covariance bound; see :mod:`eventgeom.solvers._verdict`). The rule to
+        exclude results by.
+    reasons : tuple of str
+        Why the best solution is not reliable (empty when it is).
     """
 
     costs: Array
     condition: float
     n_candidates: int
     detail: dict[str, Any] = field(default_factory=dict)
+    reliable: bool = True
+    reasons: tuple[str, ...] = ()
 
 
 def check_problem(lines: Any, obs: Any, *, solver: str, min_lines: int,
@@ -114,6 +122,37 @@ def check_problem(lines: Any, obs: Any, *, solver: str, min_lines: int,
     if n_ok < min_lines:
         raise DegenerateError(f"{solver} needs at least {min_lines} distinct lines with >= "
                               f"{min_events_per_line} events each; found {n_ok}")
+
+
+#: A slice whose events spread along their line less than this many times across it does not
+#: determine its event plane (all events at one pixel, a line through the camera centre).
+MIN_ELONGATION = 2.0
+
+
+def usable_slices(obs: Observations) -> NDArray[np.bool_]:
+    """Slices whose events determine their event plane, mask (S,).
+
+    With ``l1 <= l2 <= l3`` the eigenvalues of the slice's scatter ``sum h h'`` (unit bearings), the
+    events spread along the line by ``sqrt(l2)`` and across it by ``sqrt(l1)``: a slice is usable when
+    ``l2 > MIN_ELONGATION^2 l1`` and ``l2 > 1e-12 l3`` (not a point). Its normal is otherwise arbitrary.
+    """
+    h = obs.event_bearing / np.linalg.norm(obs.event_bearing, axis=1, keepdims=True)
+    H = np.zeros((obs.n_slices, 9))
+    np.add.at(H, obs.event_slice, (h[:, :, None] * h[:, None, :]).reshape(-1, 9))
+    w = np.linalg.eigvalsh(H.reshape(-1, 3, 3))
+    return (w[:, 1] > MIN_ELONGATION**2 * np.maximum(w[:, 0], 0.0)) & (w[:, 1] > 1e-12 * w[:, 2])
+
+
+def drop_unusable(obs: Observations, solver: str) -> tuple[Observations, int]:
+    """``obs`` without the slices :func:`usable_slices` rejects, and how many were dropped."""
+    ok = usable_slices(obs)
+    n_bad = int(np.count_nonzero(~ok))
+    if n_bad == 0:
+        return obs, 0
+    if n_bad == obs.n_slices:
+        raise DegenerateError(f"{solver}: no slice's events determine an event plane (all events of each slice "
+                              "at one point, or lines through the camera centre)")
+    return obs.select(ok), n_bad
 
 
 def _poses_array(x: Any, shape: tuple[int, ...], name: str) -> Array:
