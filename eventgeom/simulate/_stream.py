@@ -31,8 +31,8 @@ Array = NDArray[np.float64]
 
 KIND_LINE, KIND_CLUTTER, KIND_HOT = 0, 1, 2  #: values of :attr:`EventStream.kind`
 _NODES = 9  # quadrature nodes along the visible part of a segment, per time step
-_CHUNK_NODES = 400_000  # (steps x lines x nodes) per vectorised block
-_CHUNK_EVENTS = 500_000
+_CHUNK_NODES = 60_000  # (steps x lines x nodes) per vectorised block
+_CHUNK_EVENTS = 65_536
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,19 +208,12 @@ def _line_events(rng: np.random.Generator, P: Array, D: Array, trajectory: Traje
             np.concatenate(out_p))
 
 
-def _quat_rotate(q: Array, v: Array) -> Array:
-    """Rotate vectors ``v`` (N, 3) by unit quaternions ``q`` (N, 4) ``(x, y, z, w)``."""
-    u, w = q[:, :3], q[:, 3:4]
-    c = 2.0 * np.cross(u, v)
-    return v + w * c + np.cross(u, c)
-
-
-def _bearings(trajectory: Trajectory, edges: Array, k: NDArray[np.int64], X: Array, t: Array,
-              near: float) -> Array:
-    """Bearings (N, 3) of world points ``X`` (N, 3) at times ``t`` (N,) inside steps ``k``; NaN if behind.
+def _bearings(trajectory: Trajectory, edges: Array, k: NDArray[np.int64], P: Array, D: Array,
+              rows: NDArray[np.int64], sp: Array, t: Array, near: float) -> Array:
+    """Bearings (N, 3) of ``P[rows] + sp D[rows]`` at times ``t`` (N,) inside steps ``k``; NaN if behind.
 
     Poses by SLERP / linear centre between the step's two ends, which is the trajectory's own
-    interpolation (the steps contain its sample times), without scipy's per-event overhead.
+    interpolation (the steps contain its sample times), in one compiled pass over the events.
     """
     R_e, t_e = trajectory.poses_at(edges)
     off = np.asarray(getattr(trajectory, "camera_offset", np.zeros(3)), float)
@@ -228,28 +221,10 @@ def _bearings(trajectory: Trajectory, edges: Array, k: NDArray[np.int64], X: Arr
     q_e = Rotation.from_matrix(R_e).as_quat()
     flip = np.sum(q_e[1:] * q_e[:-1], axis=1) < 0  # one hemisphere along the path
     q_e[1:] *= np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)[:, None]
-    out = np.empty((X.shape[0], 3))
-    for c0 in range(0, X.shape[0], _CHUNK_EVENTS):
-        sl = slice(c0, c0 + _CHUNK_EVENTS)
-        kk = k[sl]
-        w = ((t[sl] - edges[kk]) / (edges[kk + 1] - edges[kk]))[:, None]
-        q0, q1 = q_e[kk], q_e[kk + 1]
-        cos = np.clip(np.sum(q0 * q1, axis=1, keepdims=True), -1.0, 1.0)
-        th = np.arccos(cos)
-        sin = np.sin(th)
-        small = sin < 1e-9
-        sin = np.where(small, 1.0, sin)
-        a = np.where(small, 1.0 - w, np.sin((1.0 - w) * th) / sin)
-        b = np.where(small, w, np.sin(w * th) / sin)
-        q = a * q0 + b * q1
-        q /= np.linalg.norm(q, axis=1, keepdims=True)
-        p = (1.0 - w) * p_e[kk] + w * p_e[kk + 1]
-        Xc = _quat_rotate(q, X[sl] - p) - off
-        with np.errstate(divide="ignore", invalid="ignore"):
-            h = Xc / Xc[:, 2:3]
-        h[Xc[:, 2] < near] = np.nan
-        out[sl] = h
-    return out
+    th_e = 2.0 * np.arctan2(np.linalg.norm(q_e[1:] - q_e[:-1], axis=1), np.linalg.norm(q_e[1:] + q_e[:-1], axis=1))
+    from ._compiled import segment_bearings
+
+    return segment_bearings(P, D, rows, sp, k, t, edges, q_e, th_e, p_e, off, near)
 
 
 def _check(name: str, val: Any, lo: float = 0.0, strict: bool = False) -> float:
@@ -371,11 +346,14 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
     for r, a, b in zip(occ_rows, occ[:, 1], occ[:, 2]):
         occluded |= (rows == r) & (tt >= a) & (tt < b)
     n_occluded = int(occluded.sum())
-    rows, kstep, sp, tt, pol = rows[~occluded], kstep[~occluded], sp[~occluded], tt[~occluded], pol[~occluded]
-    bear = _bearings(trajectory, edges, kstep, P[rows] + sp[:, None] * D[rows], tt, near)
+    if n_occluded:
+        keep = ~occluded
+        rows, kstep, sp, tt, pol = rows[keep], kstep[keep], sp[keep], tt[keep], pol[keep]
+    bear = _bearings(trajectory, edges, kstep, P, D, rows, sp, tt, near)
     uv_true = camera.normalized_to_pixels(np.nan_to_num(bear[:, :2], nan=1e6))
     seen = np.isfinite(bear[:, 0]) & camera.in_image(uv_true)
-    rows, sp, tt, pol, bear, uv_true = rows[seen], sp[seen], tt[seen], pol[seen], bear[seen], uv_true[seen]
+    if not seen.all():
+        rows, sp, tt, pol, bear, uv_true = rows[seen], sp[seen], tt[seen], pol[seen], bear[seen], uv_true[seen]
     n_line = rows.size
     uv = uv_true + rng.normal(0.0, pixel_noise, uv_true.shape) if pixel_noise > 0 else uv_true.copy()
     t_rep = np.clip(tt + rng.normal(0.0, time_jitter, n_line), t_start, t_end) if time_jitter > 0 else tt.copy()
@@ -407,7 +385,7 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
     order = order[np.argsort(t_all[order], kind="stable")]
     n_refr = 0
     if refractory > 0 and order.size:
-        from ._refractory import refractory_keep
+        from ._compiled import refractory_keep
 
         keep = refractory_keep(xy[order, 1] * W + xy[order, 0], t_all[order], refractory, W * H)
         n_refr = int(order.size - keep.sum())
