@@ -357,14 +357,29 @@ def test_save_load_round_trip(tmp_path) -> None:  # noqa: ANN001
     np.testing.assert_array_equal(back.n_frames, wmap.n_frames)
     np.testing.assert_array_equal(back.support, wmap.support)
     np.testing.assert_allclose(back.camera_offset, wmap.camera_offset, atol=1e-6)
+    # the file is a line map: exact round trip, plane and offset in its header, the rest as columns
+    from eventgeom.linemap import LineMap
+
+    lm = LineMap.read(p)
+    np.testing.assert_array_equal(lm.segments, seg)
+    np.testing.assert_array_equal(lm.columns["support"], wmap.support)
+    assert "plane" in lm.meta and "camera_offset" in lm.meta
+    np.testing.assert_array_equal(back.camera_offset, wmap.camera_offset)
+    assert back.plane_d == -5.4 and np.array_equal(back.plane_n, n / np.linalg.norm(n))
 
 
 def test_load_map_errors(tmp_path) -> None:  # noqa: ANN001
     with pytest.raises(FileNotFoundError):
         wm.load_map(tmp_path / "nope.txt")
     p = tmp_path / "bad.txt"
-    p.write_text("# plane: n = 1 0 0  d = 1\n1 2 3 4 5 6 7\n")
-    with pytest.raises(ValueError, match=r"bad.txt:2: expected 8 columns"):
+    p.write_text("# plane: n = 1 0 0  d = 1\n# columns: x0 y0 z0 x1 y1 z1 n_frames support\n1 2 3 4 5 6 7\n")
+    with pytest.raises(ValueError, match=r"bad.txt:3: expected 8 fields"):
+        wm.load_map(p)
+    p.write_text("# plane: n = 1 0 0  d = 1\n1 2 3 4 5 6 7\n")  # a line map, but without n_frames
+    with pytest.raises(ValueError, match="n_frames"):
+        wm.load_map(p)
+    p.write_text("# plane: n = 1 0  d = 1\n# columns: x0 y0 z0 x1 y1 z1 n_frames\n1 2 3 4 5 6 7\n")
+    with pytest.raises(ValueError, match="plane"):
         wm.load_map(p)
     p.write_text("1 2 3 4 5 6 7 8\n")
     with pytest.raises(ValueError, match="plane"):

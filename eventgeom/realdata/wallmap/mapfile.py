@@ -1,8 +1,10 @@
-"""The wall map (:class:`WallMap`) and its text file: :func:`save_map`, :func:`load_map`.
+"""The wall map (:class:`WallMap`) and its file, a line map (:class:`~eventgeom.linemap.LineMap`).
 
 World = motion-capture frame of ``groundtruth.txt`` (metres). A map built with a camera offset
 must be projected with ``X_c = R X_w + t - camera_offset`` (``rec.with_camera_offset``). The
-committed map is ``eventgeom/data/ecd_shapes_rotation_map.txt`` (:func:`default_map_path`).
+committed map is ``eventgeom/data/ecd_shapes_rotation_map.txt`` (:func:`default_map_path`). The
+plane and offset are header fields of the line map, ``n_frames`` and ``support`` its columns
+(:func:`to_linemap`, :func:`from_linemap`, :func:`save_map`, :func:`load_map`).
 """
 
 from __future__ import annotations
@@ -15,10 +17,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._checks import as_array
+from ...linemap import LineMap
 from ...lines import Lines3D
 from ._geom import Array
 
-__all__ = ["WallMap", "save_map", "load_map", "default_map_path"]
+__all__ = ["WallMap", "save_map", "load_map", "default_map_path", "to_linemap", "from_linemap"]
 
 
 DEFAULT_MAP_NAME = "ecd_shapes_rotation_map.txt"
@@ -112,69 +115,82 @@ def default_map_path() -> Path:
     return Path(__file__).resolve().parents[2] / "data" / DEFAULT_MAP_NAME
 
 
-_HEADER = """\
-eventgeom wall map of ecd_shapes_rotation (straight edges of the planar wall)
-frame: world = motion-capture frame of groundtruth.txt (metres); poses world->camera X_c = R X_w + t
-source: {source}
-plane: n . X_w = d with n = {n0:.9f} {n1:.9f} {n2:.9f}  d = {d:.9f}  (n points towards the camera)
-camera_offset: {c0:.6f} {c1:.6f} {c2:.6f}  (optical centre from the mocap pose, camera frame, m; project with
-  X_c = R X_w + t - camera_offset; zero: the plain ground truth)
-columns: x0 y0 z0 x1 y1 z1 n_frames support
-  (x0..z1: segment endpoints in the world frame; n_frames: frames that detected the merged edge;
-   support: real events of the first 0.5 s within 2 px of the edge at the ground-truth pose, -1 unknown;
-   edges with little support are white-sheet borders or tape, which trigger almost no events)
-"""
+_TITLE = "eventgeom wall map of ecd_shapes_rotation (straight edges of the planar wall)"
+_FRAME = "world = motion-capture frame of groundtruth.txt (metres); poses world->camera X_c = R X_w + t"
+_OFFSET_NOTE = ("(optical centre from the mocap pose, camera frame, m; project with\n"
+                "X_c = R X_w + t - camera_offset; zero: the plain ground truth)")
+_COLUMN_NOTES = (
+    "(x0..z1: segment endpoints in the world frame; n_frames: frames that detected the merged edge;\n"
+    "support: real events of the first 0.5 s within 2 px of the edge at the ground-truth pose, -1 unknown;\n"
+    "edges with little support are white-sheet borders or tape, which trigger almost no events)")
+
+
+def _numbers(text: str, n: int, what: str, where: Path) -> Array:
+    try:
+        vals = np.array([float(v) for v in text.split()[:n]])
+    except ValueError:
+        vals = np.zeros(0)
+    if vals.shape != (n,) or not np.all(np.isfinite(vals)):
+        raise ValueError(f"{where}: header '{what}' needs {n} numbers, found {text.split(chr(10))[0]!r}")
+    return vals
+
+
+def to_linemap(wmap: WallMap, source: str = "eventgeom.realdata.wallmap.build_map") -> LineMap:
+    """``wmap`` as a :class:`~eventgeom.linemap.LineMap`: its segments (ids ``0 .. K-1``), columns
+    ``n_frames`` and ``support``, and the plane and camera offset as header fields (``meta``)."""
+    n, c = (" ".join(repr(float(x)) for x in v) for v in (wmap.plane_n, wmap.camera_offset))
+    meta = {
+        "title": _TITLE, "frame": _FRAME, "source": source,
+        "plane": f"n . X_w = d with n = {n}  d = {float(wmap.plane_d)!r}  (n points towards the camera)",
+        "camera_offset": f"{c}  {_OFFSET_NOTE}",
+        "column_notes": _COLUMN_NOTES,
+    }
+    return LineMap(wmap.segments, meta=meta, columns={"n_frames": wmap.n_frames, "support": wmap.support})
+
+
+def from_linemap(lm: LineMap, where: Any = "line map") -> WallMap:
+    """The :class:`WallMap` held by a :class:`~eventgeom.linemap.LineMap` (see :func:`to_linemap`).
+
+    Needs the header field ``plane`` (``n = nx ny nz  d = d``) and the column ``n_frames``;
+    ``camera_offset`` (3 numbers) defaults to zero and ``support`` to unknown (-1).
+
+    Raises
+    ------
+    ValueError
+        A missing or malformed ``plane`` field, a missing ``n_frames`` column.
+    """
+    where = Path(where)
+    plane = lm.meta.get("plane", "")
+    if "n =" not in plane or "d =" not in plane:
+        raise ValueError(f"{where}: no '# plane: n = ... d = ...' header line")
+    n = _numbers(plane.split("n =")[1], 3, "plane", where)
+    d = float(_numbers(plane.split("d =")[1], 1, "plane", where)[0])
+    off = _numbers(lm.meta["camera_offset"], 3, "camera_offset", where) if "camera_offset" in lm.meta else np.zeros(3)
+    if "n_frames" not in lm.columns:
+        raise ValueError(f"{where}: no 'n_frames' column (columns found: {sorted(lm.columns)})")
+    support = lm.columns.get("support", np.full(len(lm), -1))
+    return WallMap(np.asarray(lm.segments, float), n / np.linalg.norm(n), d,
+                   np.asarray(lm.columns["n_frames"]).astype(np.int64), np.asarray(support).astype(np.int64), off)
 
 
 def save_map(path: Any, wmap: WallMap, source: str = "eventgeom.realdata.wallmap.build_map") -> None:
-    """Write ``wmap`` as a small text file (header comment, one segment per line)."""
-    path = Path(path)
-    hdr = _HEADER.format(source=source, n0=wmap.plane_n[0], n1=wmap.plane_n[1], n2=wmap.plane_n[2],
-                         d=wmap.plane_d, c0=wmap.camera_offset[0], c1=wmap.camera_offset[1],
-                         c2=wmap.camera_offset[2])
-    rows = np.concatenate([wmap.segments.reshape(-1, 6), wmap.n_frames[:, None], wmap.support[:, None]], 1)
-    fmt = ["%.9f"] * 6 + ["%d", "%d"]
-    np.savetxt(path, rows, fmt=fmt, header=hdr.rstrip("\n"), comments="# ")
+    """Write ``wmap`` as a line map text file (:meth:`eventgeom.linemap.LineMap.write`, exact
+    round trip): header with the plane and camera offset, one segment per row."""
+    to_linemap(wmap, source).write(Path(path))
 
 
 def load_map(path: Any = None) -> WallMap:
-    """Read a map written by :func:`save_map`; default the committed map (:func:`default_map_path`).
+    """Read a wall map (a line map file, :meth:`eventgeom.linemap.LineMap.read`); default the
+    committed map (:func:`default_map_path`).
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        If the header has no plane line or a row does not have 8 columns (file and line named).
+        A malformed row (file and line named), no plane header line, no ``n_frames`` column.
     """
     path = default_map_path() if path is None else Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"wall map not found: {path}")
-    n = d = None
-    off = np.zeros(3)
-    rows = []
-    for i, line in enumerate(path.read_text().splitlines(), 1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if s[1:].strip().startswith("plane:"):
-                tok = s.split("n =")[1].split()
-                n = np.array([float(tok[0]), float(tok[1]), float(tok[2])])
-                d = float(s.split("d =")[1].split()[0])
-            elif s[1:].strip().startswith("camera_offset:"):
-                tok = s[1:].strip().split(":", 1)[1].split()
-                off = np.array([float(v) for v in tok[:3]])
-            continue
-        vals = s.split()
-        if len(vals) != 8:
-            raise ValueError(f"{path}:{i}: expected 8 columns, found {len(vals)}")
-        try:
-            rows.append([float(v) for v in vals])
-        except ValueError as e:
-            raise ValueError(f"{path}:{i}: {e}") from None
-    if n is None or d is None:
-        raise ValueError(f"{path}: no '# plane: n = ... d = ...' header line")
-    a = np.array(rows, float).reshape(-1, 8)
-    return WallMap(a[:, :6].reshape(-1, 2, 3), n / np.linalg.norm(n), d, a[:, 6].astype(np.int64),
-                   a[:, 7].astype(np.int64), off)
+    return from_linemap(LineMap.read(path), path)
