@@ -330,3 +330,29 @@ def test_bad_arguments():
         random_trajectory(rng, 1.0, 0.0)
     with pytest.raises(ValueError, match="kind"):
         random_line_map(rng, 5, "sphere")
+
+
+@pytest.mark.parametrize("seed, threshold", [(0, 1.0), (1, 0.5), (2, 2.0)])
+def test_rate_is_length_times_normal_speed_over_threshold(seed, threshold):
+    """A fronto-parallel segment translating across itself: rate = length_px |v_n| / threshold_px."""
+    rng = np.random.default_rng(150 + seed)
+    Z, half, v = rng.uniform(0.8, 1.5), 0.1, rng.uniform(0.2, 0.6)
+    m = LineMap(np.array([[[-half, 0.0, Z], [half, 0.0, Z]]]))
+    cam = reference_camera()
+    T = 0.05
+    tr = constant_velocity_trajectory(Pose.identity(), Velocity(np.zeros(3), [0.0, v, 0.0]), T)
+    s = event_stream(rng, m, tr, cam, threshold_px=threshold, contrast=[1.0])
+    expected = (cam.fx * 2 * half / Z) * (cam.fy * v / Z) * T / threshold
+    assert abs(len(s) - expected) < 5 * np.sqrt(expected)
+    # moving down (+v in the image): the left side of P -> Q (+x) is the upper one; one polarity only
+    assert np.unique(s.events.p).size == 1
+
+
+def test_contrast_from_the_map_column():
+    rng = np.random.default_rng(160)
+    seg = np.array([[[-0.1, 0.0, 1.0], [0.1, 0.0, 1.0]], [[-0.1, 0.1, 1.0], [0.1, 0.1, 1.0]]])
+    tr = constant_velocity_trajectory(Pose.identity(), Velocity(np.zeros(3), [0.0, 0.3, 0.0]), 0.03)
+    m = LineMap(seg, ids=[4, 9], columns={"contrast": np.array([1, -1])})
+    s = event_stream(rng, m, tr, reference_camera())
+    p4, p9 = np.unique(s.events.p[s.line_id == 4]), np.unique(s.events.p[s.line_id == 9])
+    assert p4.size == 1 and p9.size == 1 and p4[0] != p9[0]
