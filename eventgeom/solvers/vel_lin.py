@@ -117,8 +117,11 @@ def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = F
     pose : Pose
         World-to-camera pose at ``t0``.
     return_info : bool
-        Also return a :class:`~eventgeom.solvers.SolveInfo` (condition = the worse of the two
-        least-squares condition numbers).
+        Also return a :class:`~eventgeom.solvers.SolveInfo`: condition = the worse of the two
+        least-squares condition numbers; ``detail`` adds the 1-sigma ``std_omega``, ``std_v`` of each
+        least-squares step (from its residuals; the first-order bias is not included) and
+        ``rel_std``, the larger of ``|std_omega|/|omega|`` and ``|std_v|/|v|`` (large: the data do not
+        determine the velocity, e.g. few lines of a plane seen head-on).
     t0 : float, optional
         Reference time (absolute seconds) of ``pose`` and of the constant-velocity model;
         default ``obs.t0``. The solver works with ``tau = t - t0``.
@@ -143,5 +146,19 @@ def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = F
     sol = [Velocity(omega, v)]
     if return_info:
         r = A @ v - b
-        return sol, SolveInfo(np.array([r @ r]), max(c1, c2), 1, {"cond_omega": c1, "cond_v": c2})
+        std_v = _std(A, r)
+        Aw, bw = omega_rows(lines, obs, pose, t0)
+        std_w = _std(Aw, Aw @ omega - bw)
+        rel = max(float(np.linalg.norm(std_w) / max(np.linalg.norm(omega), 1e-300)),
+                  float(np.linalg.norm(std_v) / max(np.linalg.norm(v), 1e-300)))
+        return sol, SolveInfo(np.array([r @ r]), max(c1, c2), 1, {"cond_omega": c1, "cond_v": c2,
+                                                                  "std_omega": std_w, "std_v": std_v, "rel_std": rel})
     return sol
+
+
+def _std(A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """1-sigma of a least-squares solution, ``sqrt(diag(s^2 (A'A)^-1))``, ``s^2 = r'r / (rows - 3)``."""
+    _, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    s2 = (r @ r) / max(A.shape[0] - A.shape[1], 1)
+    with np.errstate(divide="ignore"):
+        return np.sqrt(s2 * np.sum((Vt / sv[:, None]) ** 2, axis=0))

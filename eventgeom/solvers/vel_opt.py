@@ -50,7 +50,11 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
     init : Velocity, optional
         Start; default :func:`vel_lin`.
     return_info : bool
-        Also return a :class:`~eventgeom.solvers.SolveInfo` (condition of the final Jacobian).
+        Also return a :class:`~eventgeom.solvers.SolveInfo`: condition of the final Jacobian, and in
+        ``detail`` the 1-sigma ``std_omega`` (rad/s, (3,)) and ``std_v`` (m/s, (3,)) from
+        ``s^2 (J'J)^-1`` (``s^2`` the residual variance) and ``rel_std``, the larger of
+        ``|std_omega|/|omega|`` and ``|std_v|/|v|``: a velocity not determined by the data (few lines
+        of a plane seen head-on, little motion for the noise) shows as a large ``rel_std``.
     residual : {"distance", "algebraic"}
         ``"distance"`` (default): each event's point-to-line distance, the maximum-likelihood
         residual under pixel noise. ``"algebraic"``: ``h . l`` as the reference does (its lines
@@ -108,10 +112,22 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
     x = sol.x if np.all(np.isfinite(sol.x)) and 2 * sol.cost <= r0 @ r0 else x0
     out = [Velocity(x[:3], x[3:])]
     if return_info:
-        sv = np.linalg.svd(sol.jac, compute_uv=False)
+        _, sv, Vt = np.linalg.svd(sol.jac, full_matrices=False)
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
         if not np.isfinite(cond):
             raise DegenerateError("vel_opt: singular Jacobian")
-        return out, SolveInfo(np.array([2 * sol.cost]), cond, 1, {"nfev": sol.nfev, "status": sol.status})
+        r = sol.fun
+        dof = max(r.shape[0] - 6, 1)
+        std = np.sqrt((r @ r) / dof * np.sum((Vt / sv[:, None]) ** 2, axis=0))  # sqrt diag(s^2 (J'J)^-1)
+        detail = {"nfev": sol.nfev, "status": sol.status, **_uncertainty(x, std)}
+        return out, SolveInfo(np.array([2 * sol.cost]), cond, 1, detail)
     return out
+
+
+def _uncertainty(x: np.ndarray, std: np.ndarray) -> dict[str, Any]:
+    """Standard deviations of (omega, v) and their size relative to the estimate."""
+    so, sv = std[:3], std[3:]
+    rel = max(float(np.linalg.norm(so) / max(np.linalg.norm(x[:3]), 1e-300)),
+              float(np.linalg.norm(sv) / max(np.linalg.norm(x[3:]), 1e-300)))
+    return {"std_omega": so, "std_v": sv, "rel_std": rel}
 
