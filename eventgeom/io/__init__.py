@@ -1,21 +1,17 @@
 """Readers and writers of dataset files, and continuous-time ground truth.
 
-* :mod:`eventgeom.io.events` — :class:`EventArray`, the raw event container.
-* :mod:`eventgeom.io.ecd` — Event-Camera Dataset text formats: :func:`read_events` /
-  :func:`write_events` (``t x y p``), :func:`read_calib`, :func:`read_image_index`,
-  :func:`read_frame`.
-* :mod:`eventgeom.io.recording` — :func:`load_ecd`: a whole sequence folder as an
-  :class:`EcdRecording`.
-* :mod:`eventgeom.io.tum` — TUM trajectories (camera-to-world, ``t tx ty tz qx qy qz qw``):
-  :func:`read_tum`, :func:`write_tum`, :func:`write_tum_poses` (from this package's
-  world-to-camera :class:`~eventgeom.Pose`).
-* :mod:`eventgeom.io.trajectory` — :class:`Trajectory`: SLERP / linear interpolation of the
-  ground truth to world-to-camera poses at any time, and smoothed velocities in this package's
-  constant-velocity convention.
+* :mod:`.events` — :class:`EventArray`, the raw event container (sensor pixels, seconds).
+* :mod:`.ecd` — Event-Camera Dataset text formats: :func:`read_events` / :func:`write_events`
+  (``t x y p``), :func:`read_calib`, :func:`read_image_index`, :func:`read_frame`.
+* :mod:`.recording` — :func:`load_ecd`: a whole sequence folder as an :class:`EcdRecording`.
+* :mod:`.tum` — TUM trajectories (camera-to-world): :func:`read_tum`, :func:`write_tum`,
+  :func:`write_tum_poses` (from this package's world-to-camera :class:`~eventgeom.Pose`).
+* :mod:`.trajectory` — :class:`Trajectory`: interpolated ground truth, velocities, smoothing,
+  camera offset.
 
-Every malformed file raises :class:`FormatError` (a :class:`ValueError`) naming the file and the
-1-based line. Only numpy and scipy are imported with this package; pyarrow (events) and OpenCV
-(frames) are imported inside the functions that need them.
+Every malformed file raises :class:`FormatError` (a :class:`ValueError`, :mod:`._text`) naming the
+file and the 1-based line. Only numpy and scipy are imported with this package; pyarrow (events)
+and OpenCV (frames) are imported inside the functions that need them.
 """
 
 from ._text import FormatError

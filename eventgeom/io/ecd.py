@@ -1,33 +1,16 @@
 """Event-Camera Dataset (ECD) text formats: events, calibration, image index and frames.
 
-Formats (as written by the ECD, Mueggler et al. 2017)
------------------------------------------------------
-``events.txt``
-    One event per line, ``t x y p``: ``t`` in seconds (the ECD writes 9 decimals), ``x`` the
-    pixel column (0 at the left), ``y`` the pixel row (0 at the top), ``p`` the polarity
-    (1 = brighter, 0 = darker). Timestamps are sorted (non-decreasing).
-``calib.txt``
-    One line ``fx fy cx cy k1 k2 p1 p2 k3`` (pinhole + radial-tangential distortion, OpenCV order).
-``images.txt``
-    One frame per line, ``t path`` with ``path`` relative to the folder of ``images.txt``.
+Formats (as written by the ECD, Mueggler et al. 2017):
 
-The event grammar accepted by :func:`read_events` is strict (it is the fast path of a reader for
-files of tens of millions of lines) and is the same for the C-backed reader and for the pure-Python
-parser that locates errors:
+* ``events.txt`` — one event per line, ``t x y p``: ``t`` in seconds, ``x`` the pixel column (0 at
+  the left), ``y`` the row (0 at the top), ``p`` 1 = brighter, 0 = darker; sorted timestamps.
+  :func:`read_events` (strict grammar in its docstring), :func:`write_events`.
+* ``calib.txt`` — one line ``fx fy cx cy k1 k2 p1 p2 k3`` (pinhole + radial-tangential distortion,
+  OpenCV order): :func:`read_calib`.
+* ``images.txt`` — one frame per line, ``t path`` relative to the file's folder:
+  :func:`read_image_index`; frames by :func:`read_frame`.
 
-* lines end with LF, CRLF or CR; the last line may lack its line ending (as in the shipped file);
-  a UTF-8 byte-order mark at the start of the file is ignored;
-* every line has exactly four fields separated by single spaces (no leading or trailing spaces,
-  no comments, no blank lines); tabs at the start or end of a field are ignored (pyarrow's
-  number conversion trims them), a tab between two numbers is an error;
-* ``t`` is a decimal number ``[+-]?(digits[.digits] | .digits)([eE][+-]?digits)?`` that must be
-  finite; ``x``, ``y`` and ``p`` are decimal integers ``-?digits``;
-* ``0 <= x < width`` and ``0 <= y < height`` when the sensor size is given (else only
-  ``0 <= x, y < 2**31``); ``p`` is 0 or 1; timestamps never decrease.
-
-Anything else raises :class:`FormatError` (a :class:`ValueError`) naming the file and the 1-based
-line number of the first offending line. An empty file (0 bytes, or only a byte-order mark) holds
-zero events.
+Anything malformed raises :class:`~eventgeom.io.FormatError` naming the file and the 1-based line.
 """
 
 
@@ -250,7 +233,7 @@ def read_events(path: str | Path, t_start: float | None = None, t_end: float | N
     Parameters
     ----------
     path : str or Path
-        The events file (format and grammar in the module docstring).
+        The events file (grammar in the Notes below).
     t_start, t_end : float or None
         Keep the events with ``t_start <= t < t_end`` (seconds, the file's clock). With ``t_end``
         given, reading stops at the first block of the file (about 4 MB) past ``t_end``, since
@@ -277,6 +260,21 @@ def read_events(path: str | Path, t_start: float | None = None, t_end: float | N
 
     Notes
     -----
+    The grammar is strict (the fast path of a reader for files of tens of millions of lines) and the
+    same for the C-backed reader and for the pure-Python parser that locates errors:
+
+    * lines end with LF, CRLF or CR; the last line may lack its line ending (as in the shipped file);
+      a UTF-8 byte-order mark at the start of the file is ignored;
+    * every line has exactly four fields separated by single spaces (no leading or trailing spaces,
+      no comments, no blank lines); tabs at the start or end of a field are ignored (pyarrow's
+      number conversion trims them), a tab between two numbers is an error;
+    * ``t`` is a decimal number ``[+-]?(digits[.digits] | .digits)([eE][+-]?digits)?`` that must be
+      finite; ``x``, ``y`` and ``p`` are decimal integers ``-?digits``;
+    * ``0 <= x < width`` and ``0 <= y < height`` when the sensor size is given (else only
+      ``0 <= x, y < 2**31``); ``p`` is 0 or 1; timestamps never decrease.
+
+    An empty file (0 bytes, or only a byte-order mark) holds zero events.
+
     The file is parsed by pyarrow's C++ CSV reader (multi-threaded for a whole file, streamed
     block by block for a time range; see ``benchmarks/io_read.py`` for the rates) and each block
     is validated with vectorised checks. When pyarrow rejects a block, a pure-Python parser of

@@ -1,36 +1,15 @@
-"""Continuous-time ground truth from sampled camera poses (TUM layout).
+"""Continuous-time ground truth from sampled camera poses (TUM layout): :class:`Trajectory`.
 
-Frames
-------
-Samples are stored as in TUM / the ECD's ``groundtruth.txt``: camera-to-world,
-``X_w = R_wc(t) X_c + p(t)`` with ``p`` the camera centre in the world (motion-capture) frame and
+Samples are camera-to-world as in TUM / the ECD's ``groundtruth.txt``: ``X_w = R_wc(t) X_c + p(t)``,
 ``R_wc`` from a Hamilton quaternion ``(qx, qy, qz, qw)``. Queries return this package's
-world-to-camera convention (:class:`~eventgeom.Pose`): ``R_cw = R_wc'``, ``t_cw = -R_wc' p``.
+world-to-camera convention (:class:`~eventgeom.Pose`): ``R_cw = R_wc'``, ``t_cw = -R_wc' p``
+(minus a camera offset, :meth:`Trajectory.with_camera_offset`). ``R_wc`` is interpolated by SLERP,
+``p`` linearly; queries outside ``time_range`` raise ``ValueError`` (no extrapolation).
 
-Interpolation
--------------
-``R_wc`` by spherical linear interpolation (scipy :class:`~scipy.spatial.transform.Slerp`)
-between the two neighbouring samples, ``p`` linearly. Queries outside ``time_range`` raise
-``ValueError`` (no extrapolation).
-
-Velocities
-----------
-In the constant-velocity model of this package about a query time ``t``,
-
-    ``R_cw(t + tau) = exp([omega]x tau) R_cw(t)``,   ``t_cw(t + tau) = exp([omega]x tau) t_cw(t) + v tau``,
-
-so ``dR_cw/dtau = [omega]x R_cw`` and ``dt_cw/dtau = [omega]x t_cw + v``. In words:
-
-* ``omega = -omega_cam``, where ``omega_cam`` is the camera's angular velocity expressed in the
-  camera frame (``dR_wc/dt = R_wc [omega_cam]x``): ``omega`` is the rotation rate of the world as
-  seen in camera coordinates;
-* ``v = -R_cw dp/dt``: minus the camera centre's velocity, expressed in the camera frame.
-
-They are estimated by weighted local polynomial fits over ``t +- smoothing`` (tricube weights):
-the rotation vectors ``log(R_cw(t_i) R_cw(t)')`` by ``c + omega tau + a tau^2``, then, with that
-``omega``, the translations by ``t_cw(t_i) = exp([omega]x tau_i) t0 + v tau_i + b tau_i^2``. Both
-fits are exact on constant-velocity motion and smooth the motion-capture jitter (single 5 ms steps
-of up to about 1 degree in the ECD ground truth) that plain finite differences would amplify.
+Entry points: :meth:`~Trajectory.poses_at`, :meth:`~Trajectory.velocities_at` (constant-velocity
+convention ``R_cw(t + tau) = exp([omega]x tau) R_cw(t)``, ``t_cw(t + tau) = exp([omega]x tau)
+t_cw(t) + v tau``, by local polynomial fits), :meth:`~Trajectory.smoothed` (Gaussian),
+:meth:`~Trajectory.angular_speed_deg`, :meth:`~Trajectory.jitter_deg`.
 """
 
 from __future__ import annotations
@@ -325,8 +304,15 @@ class Trajectory:
 
         Notes
         -----
-        With ``pose = pose_at(t)`` and ``vel = velocity_at(t)``, ``pose.at(tau, vel)``
-        approximates ``pose_at(t + tau)`` for small ``tau``.
+        ``omega = -omega_cam`` with ``omega_cam`` the camera's angular velocity in the camera frame
+        (``dR_wc/dt = R_wc [omega_cam]x``): the rotation rate of the world seen in camera
+        coordinates; ``v = -R_cw dp/dt`` (with a camera offset, of the moved optical centre).
+        The rotation vectors ``log(R_cw(t_i) R_cw(t)')`` are fitted by ``c + omega tau + a tau^2``,
+        then, with that ``omega``, the translations by ``t_cw(t_i) = exp([omega]x tau_i) t0 + v tau_i
+        + b tau_i^2``. Both fits are exact on constant-velocity motion and smooth the motion-capture
+        jitter (single 5 ms steps of up to about 1 degree in the ECD ground truth) that plain finite
+        differences would amplify. With ``pose = pose_at(t)`` and ``vel = velocity_at(t)``,
+        ``pose.at(tau, vel)`` approximates ``pose_at(t + tau)`` for small ``tau``.
         """
         ts = self._check_times(ts, "ts")
         h = float(smoothing)

@@ -37,11 +37,8 @@ LABEL = "rendered events along the real trajectory"
 class RenderParams:
     """Parameters of the pixel model and of the render steps (all defaults documented).
 
-    The defaults of the thresholds, ``log_eps`` and the shot noise were calibrated against the
-    real first 0.5 s of ``ecd_shapes_rotation`` (slow motion, about 2.4 deg/s): they match its
-    event rate (rendered / real 0.99 with the committed map) and its polarity balance (41.3 % ON
-    real, 42.5 % rendered: ``C+ / C- = 1.4``); the refractory period is not constrained by that slice (its shortest
-    interval between two events of one pixel is 1.7 ms) and is a typical DAVIS value.
+    The thresholds, ``log_eps`` and the shot noise are calibrated on the real first 0.5 s of
+    ``ecd_shapes_rotation`` (event rate and polarity balance; ``notes/render.md``).
 
     Attributes
     ----------

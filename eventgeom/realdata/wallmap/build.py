@@ -65,10 +65,7 @@ def build_map(rec: EcdRecording, progress: bool = True, cache: bool = True, fram
     ``support_radius`` px). Defaults in :data:`BUILD_DEFAULTS`.
 
     ``subpixel=True`` moves every detection onto the sub-pixel peak of the log-intensity gradient
-    (:func:`subpixel_edges`) before the plane and the merge (off by default: measured on
-    ``shapes_rotation`` it lowers the event median by only 0.01 px, 0.562 -> 0.551, and moves the
-    map off the LSD segments that the held-out check measures against, 0.654 -> 0.843 px, above
-    the 0.8 px target; see ``benchmarks/wallmap_validation.py``).
+    (:func:`subpixel_edges`) before the plane and the merge (off by default: ``notes/wallmap.md``).
 
     ``hand_eye=True`` also fits the optical centre's offset from the motion-capture pose with the
     plane (:func:`estimate_wall_plane` ``camera_offset``) and builds the map with the corrected

@@ -128,9 +128,9 @@ def estimate_wall_plane(rec: EcdRecording, frames: Any = None, det: Detections |
         Frame-to-pose time offset and ground-truth smoothing, see :func:`frame_poses`.
     camera_offset : bool
         Also fit a constant offset ``delta`` (camera frame) of the optical centre from the
-        motion-capture pose (``t -> t - delta``; 3 more parameters, returned in ``info``). On
-        ``shapes_rotation`` it comes out at about (-0.3, 1.1, 2.2) cm and lowers the transfer
-        residuals; the plane returned is then the plane for the corrected cameras.
+        motion-capture pose (``t -> t - delta``; 3 more parameters, returned in ``info``; a few
+        cm on ``shapes_rotation``, ``notes/wallmap.md``); the plane returned is then the plane for
+        the corrected cameras.
 
     Returns
     -------
