@@ -50,14 +50,25 @@ def _imports(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
     return found
 
 
-def import_graph(package: str) -> dict[str, set[str]]:
-    """``{module: modules of the same package it imports}``."""
+def import_graph(package: str, unreadable: list[str] | None = None) -> dict[str, set[str]]:
+    """``{module: modules of the same package it imports}``.
+
+    A file that cannot be read or parsed raises, unless ``unreadable`` is a list: then its name is
+    appended there and the module counts as importing nothing.
+    """
     mods = _modules(package)
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for name, path in mods.items():
         is_pkg = path.name == "__init__.py"
         base = name.split(".") if is_pkg else name.split(".")[:-1]
-        for node in _imports(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        try:
+            tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+        except (OSError, SyntaxError) as exc:
+            if unreadable is None:
+                raise
+            unreadable.append(f"{name} ({type(exc).__name__})")
+            continue
+        for node in _imports(tree):
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             else:
@@ -149,8 +160,12 @@ def test_derivations_monomials_and_loader_have_no_internal_imports():
 
 def test_eventgeom_import_cycles_report():
     # report only: eventgeom is being restructured; print every cycle and xfail while any remain
-    found = cycles(import_graph("eventgeom"))
+    # (a file caught half-written by an editor is skipped and named)
+    skipped: list[str] = []
+    found = cycles(import_graph("eventgeom", skipped))
     for c in found:
         print("import cycle:", " -> ".join(c))
+    if skipped:
+        print("not parsed:", ", ".join(skipped))
     if found:
         pytest.xfail(f"{len(found)} import cycle(s) in eventgeom: " + "; ".join(" -> ".join(c) for c in found))

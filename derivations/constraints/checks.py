@@ -1,51 +1,10 @@
-"""Symbolic derivation of the line constraints that every eventgeom solver uses.
+"""Symbolic checks of every identity of :mod:`.lines`, and their lambdified numeric forms.
 
-Model (the package conventions, README)
----------------------------------------
-* Pinhole camera: a camera-frame point ``X_c`` has bearing ``h = X_c / z_c = (x, y, 1)`` in
-  normalised coordinates and pixel ``u ~ K h``.
-* Pose world -> camera: ``X_c = R X_w + t``.
-* World line through ``p`` with direction ``d``: Plücker ``(d, m)``, ``m = p x d``.
-* Constant-velocity model about ``t0 = 0``: ``R(tau) = exp([omega]x tau) R0``,
-  ``t(tau) = exp([omega]x tau) t0 + v tau``.
-
-Derived here, each as an importable function that *builds and returns* SymPy expressions:
-
-=====================================  =====================================================
-line in the camera frame               ``d_c = R d``, ``m_c = R m + [t]x R d``
-event plane (centre + line), normal    ``n ~ P_c x d_c = m_c``; image line ``l = m_c``
-bearings of the line                   ``h . m_c = 0``; pixels: ``u . (K^-T m_c) = 0``
-orthogonality                          ``n . (R d) = 0``
-collinearity                           ``h . (R m + [t]x R d) = 0``
-linear (Kronecker) forms               ``n'R d = (d (x) n)' vec R``,
-                                       ``h'R m + h'E d = (m (x) h)' vec R + (d (x) h)' vec E``
-first-order angular velocity           ``n'R0 d + tau omega . ((R0 d) x n) = O(tau^2)``
-linear velocity (exact given omega)    ``h'Q m_c0 + tau v . ((Q R0 d) x h) = 0``
-=====================================  =====================================================
-
-``vec`` is column-major (``numpy`` ``ravel(order="F")``), ``E = [t]x R``.
-
-Checks
-------
-Every ``check_*`` function returns a :class:`CheckResult` whose ``residual`` is the identity's
-left-hand side minus its right-hand side, *reduced*: the numerator of each entry (as a rational
-function of the symbols) fully expanded. ``passed`` means every entry is identically zero.
-Rotations are fully symbolic:
-
-``"cayley"``
-    ``R = R~(s) / (1 + s's)``, ``R~(s) = (1 - s's) I + 2[s]x + 2 s s'`` (all but 180 degrees);
-``"quaternion"``
-    ``R = R~(q) / (q'q)`` with the homogeneous quaternion matrix ``R~(q)`` (every rotation: a
-    generic orthonormal parametrisation with no singularity);
-``"matrix"``
-    a generic 3x3 matrix of independent symbols (for identities that hold for *any* matrix,
-    the Kronecker forms).
-
-Scale factors are cleared by taking numerators, so every identity becomes a polynomial one and
-``sympy.expand`` proves it; no ``simplify`` is needed and the full set runs in a few seconds.
-
-Numeric counterparts live in :mod:`eventgeom.constraints`; :func:`lambdify_batched` turns the
-symbolic rows into vectorised numpy functions for the comparison test.
+Each ``check_*`` returns a :class:`CheckResult` whose ``residual`` is the identity's left-hand
+minus right-hand side, reduced by :func:`~.algebra.reduce_zero` (numerators fully expanded);
+``passed`` means every entry is identically zero. :data:`CHECKS` maps each name to its function
+and parametrisations, :func:`run_checks` runs them, :func:`lambdified` gives the numpy versions
+compared with :mod:`eventgeom.constraints` in the tests.
 """
 
 from __future__ import annotations
@@ -53,376 +12,55 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import sympy as sp
 from numpy.typing import NDArray
 
+from .algebra import (
+    ROTATIONS,
+    Expr,
+    Matrix,
+    cross,
+    dot,
+    lambdify_batched,
+    mat3,
+    reduce_zero,
+    skew,
+    so3_exp_rodrigues,
+    so3_exp_series,
+    vec,
+    vec3,
+)
+from .algebra import symbolic_rotation as _rot
+from .lines import (
+    bearing,
+    collinearity_constraint,
+    collinearity_first_order,
+    collinearity_row,
+    collinearity_velocity,
+    event_plane_normal,
+    image_line_pixels,
+    line_to_camera,
+    omega_row,
+    orthogonality_constraint,
+    orthogonality_first_order,
+    orthogonality_row,
+    plucker_from_points,
+    point_line_distance,
+    transform_point,
+    v_row,
+)
+
 __all__ = [
-    # helpers
-    "vec3", "mat3", "skew", "cross", "dot", "vec", "kron", "cayley_unnormalised", "rotation", "symbolic_rotation",
-    "INVERSE_SCALES", "ROTATIONS",
-    "so3_exp_rodrigues", "so3_exp_series", "is_zero", "reduce_zero", "lambdify_batched",
-    # derivations
-    "transform_point", "plucker_from_points", "line_to_camera", "bearing", "event_plane_normal",
-    "image_line", "image_line_pixels", "orthogonality_constraint", "collinearity_constraint",
-    "point_line_distance", "orthogonality_row", "collinearity_row", "orthogonality_first_order",
-    "omega_row", "collinearity_velocity", "v_row", "collinearity_first_order",
-    # checks
-    "CheckResult", "CHECKS", "run_checks", "lambdified",
-    "check_rotation", "check_line_to_camera", "check_event_plane", "check_image_line",
-    "check_image_line_pixels", "check_bearings_on_image_line", "check_orthogonality",
-    "check_collinearity", "check_point_line_distance", "check_orthogonality_kron",
-    "check_collinearity_kron", "check_rodrigues_ode", "check_exp_series",
-    "check_orthogonality_first_order", "check_omega_row", "check_collinearity_velocity",
-    "check_v_row", "check_collinearity_first_order",
+    "CheckResult", "CHECKS", "run_checks", "lambdified", "check_rotation", "check_line_to_camera",
+    "check_event_plane", "check_image_line", "check_image_line_pixels", "check_bearings_on_image_line",
+    "check_orthogonality", "check_collinearity", "check_point_line_distance", "check_orthogonality_kron",
+    "check_collinearity_kron", "check_rodrigues_ode", "check_exp_series", "check_orthogonality_first_order",
+    "check_omega_row", "check_collinearity_velocity", "check_v_row", "check_collinearity_first_order",
 ]
 
-Matrix = sp.Matrix
-Expr = sp.Expr
 
-#: Rotation parametrisations accepted by the checks (see the module docstring).
-ROTATIONS: tuple[str, ...] = ("cayley", "quaternion")
-
-
-# ---------------------------------------------------------------------------------------- helpers
-def vec3(name: str) -> Matrix:
-    """Column 3-vector of real symbols ``name_1, name_2, name_3``, shape (3, 1)."""
-    return sp.Matrix(sp.symbols(f"{name}_1:4", real=True))
-
-
-def mat3(name: str) -> Matrix:
-    """3x3 matrix of independent real symbols ``name_11 ... name_33``."""
-    return sp.Matrix(3, 3, sp.symbols(f"{name}_1:4(1:4)", real=True))
-
-
-def skew(w: Matrix) -> Matrix:
-    """Cross-product matrix ``[w]x`` with ``[w]x a = w x a``, shape (3, 3)."""
-    return sp.Matrix([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-
-
-def cross(a: Matrix, b: Matrix) -> Matrix:
-    """``a x b`` for column 3-vectors."""
-    return skew(a) * b
-
-
-def dot(a: Matrix, b: Matrix) -> Expr:
-    """``a . b`` as a scalar expression."""
-    return (a.T * b)[0, 0]
-
-
-def vec(M: Matrix) -> Matrix:
-    """Column-major vectorisation (numpy ``M.ravel(order="F")``), shape (rows*cols, 1)."""
-    return M.T.reshape(M.rows * M.cols, 1)
-
-
-def kron(a: Matrix, b: Matrix) -> Matrix:
-    """Kronecker product of column vectors, ``(a (x) b)[3 i + j] = a_i b_j``."""
-    return sp.kronecker_product(a, b)
-
-
-def cayley_unnormalised(s: Matrix | Sequence[Expr]) -> Matrix:
-    """``R~(s) = (1 - s's) I + 2 [s]x + 2 s s'`` (3 x 3), so that ``R = R~(s) / (1 + s's)``.
-
-    ``s`` : the three Cayley parameters (any SymPy expressions, a column or a sequence).
-    """
-    s = sp.Matrix(s)
-    return (1 - dot(s, s)) * sp.eye(3) + 2 * skew(s) + 2 * s * s.T
-
-
-def rotation(kind: str, name: str = "s") -> tuple[Matrix, Expr]:
-    """A fully symbolic rotation as ``(R~, c)`` with ``R = R~ / c``.
-
-    Parameters
-    ----------
-    kind : {"cayley", "quaternion", "matrix"}
-        ``"cayley"``: ``R~ = (1 - s's) I + 2[s]x + 2 s s'``, ``c = 1 + s's`` (symbols
-        ``name_1..3``); ``"quaternion"``: ``R~ = (w^2 - q'q) I + 2[q]x w + 2 q q'`` with
-        ``(w, q) = name_0..3`` and ``c = w^2 + q'q``; ``"matrix"``: a generic matrix, ``c = 1``
-        (not a rotation: only for identities that hold for every matrix).
-    name : str
-        Symbol prefix, so that two independent rotations can be built.
-
-    Returns
-    -------
-    R_tilde : sympy.Matrix, shape (3, 3)
-    c : sympy expression
-    """
-    if kind == "cayley":
-        s = vec3(name)
-        return cayley_unnormalised(s), 1 + dot(s, s)
-    if kind == "quaternion":
-        w = sp.Symbol(f"{name}_0", real=True)
-        q = vec3(name)
-        qq = dot(q, q)
-        return (w**2 - qq) * sp.eye(3) + 2 * w * skew(q) + 2 * q * q.T, w**2 + qq
-    if kind == "matrix":
-        return mat3(name.upper()), sp.Integer(1)
-    raise ValueError(f"kind must be one of 'cayley', 'quaternion', 'matrix', found {kind!r}")
-
-
-#: Symbols ``w`` standing for ``1 / c`` of a rotation (see :func:`symbolic_rotation`), with ``c``.
-INVERSE_SCALES: dict[sp.Symbol, Expr] = {}
-
-
-def symbolic_rotation(kind: str, name: str = "s") -> Matrix:
-    """The rotation ``R = w R~`` of :func:`rotation`, with a symbol ``w`` standing for ``1 / c``.
-
-    Keeping ``1 / c`` as a symbol (registered in :data:`INVERSE_SCALES`) keeps every expression
-    polynomial; :func:`reduce_zero` substitutes ``w = 1 / c`` and clears denominators by
-    multiplying with the right power of ``c``, so no rational simplification is ever needed.
-    """
-    Rt, c = rotation(kind, name)
-    if c == 1:
-        return Rt
-    w = sp.Symbol(f"w_{kind}_{name}", positive=True)  # unique per parametrisation and prefix
-    INVERSE_SCALES[w] = c
-    return w * Rt
-
-
-_rot = symbolic_rotation
-
-
-def _clear_inverse(P: sp.Poly, w: sp.Symbol, c: sp.Poly) -> sp.Poly:
-    """Numerator of the polynomial ``P = sum_k a_k w^k`` at ``w = 1/c``: ``sum_k a_k c^(D-k)``."""
-    iw = P.gens.index(w)
-    parts: dict[int, dict[tuple[int, ...], Any]] = {}
-    for monom, coeff in P.terms():
-        k = monom[iw]
-        parts.setdefault(k, {})[monom[:iw] + (0,) + monom[iw + 1:]] = coeff
-    D = max(parts)
-    out = sp.Poly(0, *P.gens, domain=P.domain)
-    for k, terms in parts.items():
-        out += sp.Poly.from_dict(terms, *P.gens, domain=P.domain) * c ** (D - k)
-    return out
-
-
-def _as_poly(e: Expr, syms: list[sp.Symbol]) -> sp.Poly | None:
-    try:
-        return sp.Poly(e, *syms)
-    except sp.PolynomialError:
-        return None
-
-
-def _reduce_entry(e: Expr) -> Expr:
-    syms = sorted(sp.sympify(e).free_symbols, key=str)
-    if not syms:
-        return sp.expand(e)
-    if any(pw.exp.is_negative for pw in sp.sympify(e).atoms(sp.Pow)):  # rational: clear denominators
-        e = sp.numer(sp.together(e))
-    P = _as_poly(e, syms)
-    if P is None:  # transcendental entries (Rodrigues): plain expansion
-        return sp.expand(e)
-    for w in syms:
-        if w in INVERSE_SCALES and not P.is_zero:
-            P = _clear_inverse(P, w, sp.Poly(INVERSE_SCALES[w], *syms, domain=P.domain))
-    return P.as_expr()
-
-
-def reduce_zero(expr: Matrix | Expr) -> Matrix:
-    """Reduce each entry to a polynomial that is zero iff the entry is identically zero.
-
-    The entry is put over a common denominator (``together``), its numerator expanded as a
-    ``sympy.Poly`` in all its symbols, and every ``w = 1/c`` of a :func:`symbolic_rotation`
-    cleared (:func:`_clear_inverse`); entries with transcendental functions (Rodrigues' formula)
-    are expanded as expressions instead.
-
-    Returns
-    -------
-    sympy.Matrix
-        Same shape as ``expr`` (a scalar becomes 1x1).
-    """
-    M = expr if isinstance(expr, sp.MatrixBase) else sp.Matrix([[expr]])
-    return M.applyfunc(_reduce_entry)
-
-
-def is_zero(expr: Matrix | Expr) -> bool:
-    """True when every entry of ``expr`` is identically zero (see :func:`reduce_zero`)."""
-    return all(e == 0 for e in reduce_zero(expr))
-
-
-def so3_exp_rodrigues(omega: Matrix, tau: Expr) -> Matrix:
-    """``exp([omega]x tau) = I + sin(th tau)/th [omega]x + (1 - cos(th tau))/th^2 [omega]x^2``,
-    ``th = |omega|`` (symbolic; undefined at ``omega = 0``)."""
-    th = sp.sqrt(dot(omega, omega))
-    K = skew(omega)
-    return sp.eye(3) + sp.sin(th * tau) / th * K + (1 - sp.cos(th * tau)) / th**2 * (K * K)
-
-
-def so3_exp_series(omega: Matrix, tau: Expr, order: int) -> Matrix:
-    """Truncated exponential ``sum_{k < order} (tau [omega]x)^k / k!`` (error ``O(tau^order)``)."""
-    K = skew(omega) * tau
-    out, term = sp.zeros(3, 3), sp.eye(3)
-    for k in range(order):
-        out += term
-        term = term * K / (k + 1)
-    return out
-
-
-def lambdify_batched(inputs: Sequence[Matrix | Expr], exprs: Matrix | Sequence[Expr]
-                     ) -> Callable[..., NDArray[np.float64]]:
-    """Vectorised numpy function of symbolic expressions.
-
-    Parameters
-    ----------
-    inputs : sequence of sympy matrices (or symbols)
-        The argument groups, e.g. ``[n, d]`` with ``n, d`` 3x1 symbol matrices or ``[R]`` with a
-        3x3 one. Matrix symbols are read row-major (numpy order).
-    exprs : sympy.Matrix or sequence of expressions
-        The ``K`` outputs (a matrix is flattened row-major).
-
-    Returns
-    -------
-    f : callable
-        ``f(*arrays) -> (N, K)``; ``arrays[i]`` has shape ``(N, *inputs[i].shape)`` (any shape
-        with ``N * size`` entries, e.g. ``(N, 3)`` for a 3x1 group or ``(N,)`` for a scalar) or
-        exactly ``size`` entries, which are shared by all ``N`` rows.
-    """
-    groups = [g if isinstance(g, sp.MatrixBase) else sp.Matrix([g]) for g in inputs]
-    syms = [s for g in groups for s in g]
-    out = list(exprs)
-    f = sp.lambdify(syms, out, modules="numpy", cse=True)
-
-    def g(*arrays: Any) -> NDArray[np.float64]:
-        if len(arrays) != len(groups):
-            raise ValueError(f"expected {len(groups)} arrays, found {len(arrays)}")
-        flat = []
-        n_rows = None
-        for i, (grp, a) in enumerate(zip(groups, arrays)):
-            a = np.asarray(a, float)
-            k = len(grp)
-            if a.size == k and (a.ndim <= 1 or a.shape == grp.shape):
-                flat.append(a.reshape(1, k))
-                continue
-            if a.size % k:
-                raise ValueError(f"arrays[{i}] must have N x {k} entries, found shape {a.shape}")
-            a = a.reshape(-1, k)
-            if n_rows is not None and a.shape[0] != n_rows:
-                raise ValueError(f"arrays[{i}] has {a.shape[0]} rows, expected {n_rows}")
-            n_rows = a.shape[0]
-            flat.append(a)
-        N = 1 if n_rows is None else n_rows
-        cols = [c for a in flat for c in np.broadcast_to(a, (N, a.shape[1])).T]
-        vals = f(*cols)
-        return np.stack([np.broadcast_to(np.asarray(v, float), (N,)) for v in vals], axis=1)
-
-    return g
-
-
-# ------------------------------------------------------------------------------------ derivations
-def transform_point(R: Matrix, t: Matrix, X: Matrix) -> Matrix:
-    """World point to camera: ``X_c = R X + t``."""
-    return R * X + t
-
-
-def plucker_from_points(P: Matrix, Q: Matrix) -> tuple[Matrix, Matrix]:
-    """Plücker line through ``P`` and ``Q``: ``d = Q - P`` (not normalised), ``m = P x d``."""
-    d = Q - P
-    return d, cross(P, d)
-
-
-def line_to_camera(R: Matrix, t: Matrix, d: Matrix, m: Matrix) -> tuple[Matrix, Matrix]:
-    """Plücker line in the camera frame: ``d_c = R d``, ``m_c = R m + [t]x R d``."""
-    d_c = R * d
-    return d_c, R * m + cross(t, d_c)
-
-
-def bearing(X_c: Matrix) -> Matrix:
-    """Pinhole bearing ``h = X_c / z_c = (x, y, 1)``."""
-    return X_c / X_c[2]
-
-
-def event_plane_normal(R: Matrix, t: Matrix, p: Matrix, d: Matrix) -> Matrix:
-    """Normal of the plane through the camera centre (camera origin) and the line ``(p, d)``:
-    ``P_c x d_c`` with ``P_c = R p + t`` a camera-frame point and ``d_c = R d`` the direction."""
-    return cross(transform_point(R, t, p), R * d)
-
-
-def image_line(R: Matrix, t: Matrix, d: Matrix, m: Matrix) -> Matrix:
-    """Image line in normalised coordinates: ``l = m_c`` (``l . (x, y, 1) = 0`` on the line)."""
-    return line_to_camera(R, t, d, m)[1]
-
-
-def image_line_pixels(K: Matrix, l: Matrix) -> Matrix:
-    """Image line in pixels, ``K^-T l`` (``u ~ K h`` so ``u . K^-T l = h . l``)."""
-    return K.inv().T * l
-
-
-def orthogonality_constraint(n: Matrix, R: Matrix, d: Matrix) -> Expr:
-    """``n . (R d)``: the event-plane normal is orthogonal to the camera-frame direction."""
-    return dot(n, R * d)
-
-
-def collinearity_constraint(h: Matrix, R: Matrix, t: Matrix, d: Matrix, m: Matrix) -> Expr:
-    """``h . (R m + [t]x R d)``: the bearing lies on the image line ``m_c``."""
-    return dot(h, R * m + cross(t, R * d))
-
-
-def point_line_distance(h: Matrix, l: Matrix) -> Expr:
-    """Signed distance of ``h = (x, y, 1)`` to the image line ``l``, ``h.l / sqrt(l1^2 + l2^2)``."""
-    return dot(h, l) / sp.sqrt(l[0] ** 2 + l[1] ** 2)
-
-
-def orthogonality_row(n: Matrix, d: Matrix) -> Matrix:
-    """Row ``(d (x) n)'`` with ``row . vec(R) = n'R d``, shape (1, 9)."""
-    return kron(d, n).T
-
-
-def collinearity_row(h: Matrix, m: Matrix, d: Matrix) -> Matrix:
-    """Row ``[(m (x) h)', (d (x) h)']`` with ``row . [vec R; vec E] = h'R m + h'E d``, (1, 18)."""
-    return kron(m, h).T.row_join(kron(d, h).T)
-
-
-def orthogonality_first_order(n: Matrix, d: Matrix, R0: Matrix, omega: Matrix, tau: Expr) -> Expr:
-    """``n'R0 d + tau omega . ((R0 d) x n)``: ``n'R(tau) d`` to first order in ``tau``."""
-    return dot(n, R0 * d) + tau * dot(omega, cross(R0 * d, n))
-
-
-def omega_row(n: Matrix, d: Matrix, R0: Matrix, tau: Expr) -> tuple[Matrix, Expr]:
-    """Row of the first-order angular-velocity system ``A omega ~ b``.
-
-    Returns
-    -------
-    A : sympy.Matrix, shape (1, 3)
-        ``tau ((R0 d) x n)'``.
-    b : sympy expression
-        ``-n'R0 d``.
-    """
-    return tau * cross(R0 * d, n).T, -dot(n, R0 * d)
-
-
-def collinearity_velocity(h: Matrix, m: Matrix, d: Matrix, R0: Matrix, t0: Matrix, Q: Matrix,
-                          v: Matrix, tau: Expr) -> Expr:
-    """``h'Q m_c0 + tau v . ((Q R0 d) x h)`` with ``m_c0 = R0 m + [t0]x R0 d``: the collinearity
-    at time ``tau`` for ``R = Q R0``, ``t = Q t0 + v tau`` (exact when ``Q`` is a rotation)."""
-    m_c0 = line_to_camera(R0, t0, d, m)[1]
-    return dot(h, Q * m_c0) + tau * dot(v, cross(Q * R0 * d, h))
-
-
-def v_row(h: Matrix, m: Matrix, d: Matrix, R0: Matrix, t0: Matrix, Q: Matrix, tau: Expr
-          ) -> tuple[Matrix, Expr]:
-    """Row of the linear-velocity system ``A v = b`` for a known ``Q = exp([omega]x tau)``.
-
-    Returns
-    -------
-    A : sympy.Matrix, shape (1, 3)
-        ``tau ((Q R0 d) x h)'``.
-    b : sympy expression
-        ``-h'Q m_c0``.
-    """
-    m_c0 = line_to_camera(R0, t0, d, m)[1]
-    return tau * cross(Q * R0 * d, h).T, -dot(h, Q * m_c0)
-
-
-def collinearity_first_order(h: Matrix, m: Matrix, d: Matrix, R0: Matrix, t0: Matrix,
-                             omega: Matrix, v: Matrix, tau: Expr) -> Expr:
-    """``h'm_c0 + tau (h'[omega]x m_c0 + v . ((R0 d) x h))``: the collinearity to first order."""
-    m_c0 = line_to_camera(R0, t0, d, m)[1]
-    return dot(h, m_c0) + tau * (dot(h, cross(omega, m_c0)) + dot(v, cross(R0 * d, h)))
-
-
-# ----------------------------------------------------------------------------------------- checks
 @dataclass(frozen=True)
 class CheckResult:
     """Outcome of one symbolic check.
