@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ...camera import PinholeCamera
+from ...io import EventArray
 from .model import LABEL, Array
 
 __all__ = ["compare_streams", "summary", "comparison_figure"]
@@ -22,8 +23,9 @@ def _event_image(ev: Any, width: int, height: int) -> Array:
     return img.reshape(height, width)
 
 
-def compare_streams(real: Any, rendered: Any, camera: PinholeCamera, t_range: tuple[float, float] | None = None,
-                    bin_width: float = 0.02, blur_px: float = 2.0) -> dict[str, Any]:
+def compare_streams(real: EventArray, rendered: EventArray, camera: PinholeCamera,
+                    t_range: tuple[float, float] | None = None, bin_width: float = 0.02,
+                    blur_px: float = 2.0) -> dict[str, Any]:
     """Compare a real event stream with a rendered one over their common time range.
 
     Parameters
@@ -129,8 +131,8 @@ def summary(stats: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in stats.items() if np.ndim(v) == 0}
 
 
-def comparison_figure(real: Any, rendered: Any, camera: PinholeCamera, stats: dict[str, Any] | None = None,
-                      **compare_kw: Any) -> Any:
+def comparison_figure(real: EventArray, rendered: EventArray, camera: PinholeCamera,
+                      stats: dict[str, Any] | None = None, **compare_kw: Any) -> Any:
     """Side-by-side figure: event rate over time, per-pixel counts, polarity balance.
 
     Parameters

@@ -5,15 +5,18 @@ Every figure is labelled :data:`~.model.LABEL` (or "real events") and returned, 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ...camera import PinholeCamera
 from ...geometry import Pose
-from ...io import EcdRecording
+from ...io import EcdRecording, EventArray
 from .model import LABEL, RenderParams, render_trajectory
 from .texture import PlaneTexture
+
+if TYPE_CHECKING:
+    from ..wallmap import WallMap
 
 __all__ = ["texture_figure", "sequence_figure", "event_frame_figure"]
 
@@ -40,7 +43,7 @@ def texture_figure(texture: PlaneTexture) -> Any:
     return fig
 
 
-def sequence_figure(rec: EcdRecording, rendered: Any, bin_width: float = 0.05) -> Any:
+def sequence_figure(rec: EcdRecording, rendered: EventArray, bin_width: float = 0.05) -> Any:
     """Rendered event rate over time beside the ground-truth rotation speed (and the real slice)."""
     import matplotlib.pyplot as plt
 
@@ -72,8 +75,8 @@ def sequence_figure(rec: EcdRecording, rendered: Any, bin_width: float = 0.05) -
     return fig
 
 
-def event_frame_figure(rec: EcdRecording, events: Any, t_center: float, window: float = 0.005, wmap: Any = None,
-                       rendered: bool = True, ax: Any = None) -> Any:
+def event_frame_figure(rec: EcdRecording, events: EventArray, t_center: float, window: float = 0.005,
+                       wmap: WallMap | None = None, rendered: bool = True, ax: Any = None) -> Any:
     """Events of ``[t_center - window/2, t_center + window/2]`` (ON red, OFF blue, sensor pixels) with
     the map's segments projected (with distortion) at the ground-truth pose of ``t_center``.
 

@@ -22,7 +22,13 @@ from ...camera import PinholeCamera
 from ...io import EcdRecording, Trajectory
 
 if TYPE_CHECKING:
+    from typing import TypeAlias
+
+    from ..wallmap import WallMap
     from .texture import PlaneTexture
+
+    #: The wall: a ``WallMap`` (plane and camera offset) or a bare plane ``(n (3,), d)``.
+    Wall: TypeAlias = WallMap | tuple[Any, float]
 
 __all__ = ["LABEL", "RenderParams", "EventRenderer", "render_trajectory"]
 
@@ -94,7 +100,7 @@ class RenderParams:
                              f"found {self.shot_noise_on_fraction!r}")
 
 
-def render_trajectory(rec: EcdRecording, wall_plane_or_map: Any, params: RenderParams) -> Trajectory:
+def render_trajectory(rec: EcdRecording, wall_plane_or_map: Wall, params: RenderParams) -> Trajectory:
     """The poses the renderer follows (for the texture and for the events alike).
 
     The ground truth ``rec.trajectory`` smoothed by ``params.pose_smoothing``

@@ -14,7 +14,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from ...camera import PinholeCamera
 from ...io import EcdRecording, EventArray, write_events
 from .model import LABEL, Array, EventRenderer, RenderParams, render_trajectory
 from .texture import PlaneTexture, TextureParams, as_plane, build_texture, cached_texture, ray_plane
+
+if TYPE_CHECKING:
+    from .model import Wall
 
 __all__ = ["step_times", "render_events", "render_to_dir", "register_cli"]
 
@@ -34,7 +37,7 @@ def _probe_pixels(camera: PinholeCamera, nx: int = 9, ny: int = 7) -> Array:
     return np.column_stack([uu.ravel(), vv.ravel()])
 
 
-def step_times(rec: EcdRecording, wall_plane_or_map: Any, start: float, end: float,
+def step_times(rec: EcdRecording, wall_plane_or_map: Wall, start: float, end: float,
                params: RenderParams | None = None) -> Array:
     """Adaptive render-step times in ``[start, end]`` (both included), increasing.
 
@@ -93,7 +96,7 @@ def _as_rng(rng: Any) -> np.random.Generator:
     raise ValueError(f"rng must be a numpy Generator, an int seed or None, found {type(rng).__name__}")
 
 
-def _iter_render(rec: EcdRecording, wall_plane_or_map: Any, start: float, end: float, params: RenderParams,
+def _iter_render(rec: EcdRecording, wall_plane_or_map: Wall, start: float, end: float, params: RenderParams,
                  rng: np.random.Generator, texture: PlaneTexture | None, progress: bool,
                  chunk_steps: int = 500) -> Any:
     """Yield ``(t, x, y, p)`` chunks of rendered events in time order, then the step count."""
@@ -125,7 +128,7 @@ def _iter_render(rec: EcdRecording, wall_plane_or_map: Any, start: float, end: f
             bar.close()
 
 
-def render_events(rec: EcdRecording, wall_plane_or_map: Any, start: float, end: float,
+def render_events(rec: EcdRecording, wall_plane_or_map: Wall, start: float, end: float,
                   params: RenderParams | None = None, rng: Any = None, progress: bool = True,
                   texture: PlaneTexture | None = None) -> Any:
     """Render events along the real (ground-truth) trajectory over ``[start, end]`` seconds.
@@ -189,7 +192,7 @@ def _sidecar(params: RenderParams, tex_params: TextureParams, plane: tuple[Array
     }
 
 
-def render_to_dir(rec: EcdRecording, wall_plane_or_map: Any, start: float, end: float, out_dir: str | Path,
+def render_to_dir(rec: EcdRecording, wall_plane_or_map: Wall, start: float, end: float, out_dir: str | Path,
                   params: RenderParams | None = None, seed: int | None = 0,
                   texture_params: TextureParams | None = None, progress: bool = True,
                   cache: bool = True) -> dict[str, Any]:

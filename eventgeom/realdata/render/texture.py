@@ -13,7 +13,7 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,9 @@ from ...camera import PinholeCamera
 from ...io import EcdRecording, read_frame
 from ...paths import cache_dir
 from .model import RenderParams, render_trajectory
+
+if TYPE_CHECKING:
+    from .model import Wall
 
 __all__ = ["TextureParams", "PlaneTexture", "build_texture", "cached_texture"]
 
@@ -79,7 +82,7 @@ class TextureParams:
             raise ValueError(f"TextureParams.max_frames must be a positive integer, found {self.max_frames!r}")
 
 
-def as_plane(wall_plane_or_map: Any) -> tuple[Array, float]:
+def as_plane(wall_plane_or_map: Wall) -> tuple[Array, float]:
     """``(n, d)`` or an object with ``plane_n`` / ``plane_d`` (a ``WallMap``) -> unit ``n`` (3,), ``d``."""
     if hasattr(wall_plane_or_map, "plane_n") and hasattr(wall_plane_or_map, "plane_d"):
         n, d = wall_plane_or_map.plane_n, wall_plane_or_map.plane_d
@@ -171,7 +174,7 @@ def _flat_field(paths: list[Any], camera: PinholeCamera, n_frames: int = 200) ->
     return (ff / ff.max()).astype(np.float32)
 
 
-def build_texture(rec: EcdRecording, wall_plane_or_map: Any, params: TextureParams | None = None,
+def build_texture(rec: EcdRecording, wall_plane_or_map: Wall, params: TextureParams | None = None,
                   progress: bool = False) -> PlaneTexture:
     """Mosaic a texture of the wall from the slow frames of ``rec``.
 
@@ -314,7 +317,7 @@ def build_texture(rec: EcdRecording, wall_plane_or_map: Any, params: TexturePara
                                frame_indices=np.concatenate(used).astype(np.int64))
 
 
-def cached_texture(rec: EcdRecording, wall_plane_or_map: Any, params: TextureParams | None = None,
+def cached_texture(rec: EcdRecording, wall_plane_or_map: Wall, params: TextureParams | None = None,
                    cache: bool = True, progress: bool = False) -> PlaneTexture:
     """:func:`build_texture`, cached as ``.npz`` under :func:`eventgeom.paths.cache_dir`.
 
