@@ -144,6 +144,8 @@ def _line_events(rng: np.random.Generator, P: Array, D: Array, trajectory: Traje
                  max_events: int) -> tuple[NDArray[np.int64], NDArray[np.int64], Array, Array, NDArray[np.int8]]:
     """Draw (segment row, step index, segment parameter, true time, polarity) of the line events."""
     L = P.shape[0]
+    if L == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0, np.int8)
     K = camera.K
     umin, umax, vmin, vmax = _clip_window(camera)
     nodes = np.linspace(0.0, 1.0, _NODES)
@@ -374,31 +376,33 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
     p_hot = np.repeat(rng.integers(0, 2, hot.size), n_hot).astype(np.int8)
 
     # ---- merge, round to pixels, drop what noise pushed off the sensor, sort, dead time
-    kind = np.concatenate([np.full(n_line, KIND_LINE), np.full(n_cl, KIND_CLUTTER),
-                           np.full(hp.size, KIND_HOT)]).astype(np.int8)
+    n_off = n_cl + hp.size
     uv_all = np.concatenate([uv, uv_cl, uv_hot])
-    uv_true_all = np.concatenate([uv_true, uv_cl, uv_hot])
-    xy = np.rint(uv_all).astype(np.int64)
-    inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+    x = np.rint(uv_all[:, 0]).astype(np.int32)
+    y = np.rint(uv_all[:, 1]).astype(np.int32)
+    inside = (x >= 0) & (x < W) & (y >= 0) & (y < H)
     t_all = np.concatenate([t_rep, t_cl, t_hot])
     order = np.flatnonzero(inside)
-    order = order[np.argsort(t_all[order], kind="stable")]
+    t_sorted = t_all[order]
+    by_time = np.argsort(t_sorted, kind="stable")
+    order, t_sorted = order[by_time], t_sorted[by_time]
     n_refr = 0
     if refractory > 0 and order.size:
         from ._compiled import refractory_keep
 
-        keep = refractory_keep(xy[order, 1] * W + xy[order, 0], t_all[order], refractory, W * H)
+        pix = y.astype(np.int64) * W + x
+        keep = refractory_keep(pix[order], t_sorted, refractory, W * H)
         n_refr = int(order.size - keep.sum())
-        order = order[keep]
-    rows_all = np.concatenate([rows, np.full(n_cl + hp.size, -1, np.int64)])
-    bear_off = camera.pixels_to_bearings(np.concatenate([uv_cl, uv_hot]))
-    bear_all = np.concatenate([bear, bear_off])
-    ids = np.where(rows_all >= 0, line_map.ids[np.maximum(rows_all, 0)], -1) if L else rows_all
-    ev = EventArray(t_all[order], xy[order, 0], xy[order, 1],
-                    np.concatenate([pol, p_cl, p_hot])[order])
+        order, t_sorted = order[keep], t_sorted[keep]
+    kind = np.concatenate([np.full(n_line, KIND_LINE, np.int8), np.full(n_cl, KIND_CLUTTER, np.int8),
+                           np.full(hp.size, KIND_HOT, np.int8)])
+    rows_all = np.concatenate([rows, np.full(n_off, -1, np.int64)])
+    ids = np.concatenate([line_map.ids[rows], np.full(n_off, -1, np.int64)])
+    bear_all = np.concatenate([bear, camera.pixels_to_bearings(np.concatenate([uv_cl, uv_hot]))])
+    ev = EventArray(t_sorted, x[order], y[order], np.concatenate([pol, p_cl, p_hot])[order])
     counts = {"line": n_line, "occluded": n_occluded, "clutter": n_cl, "hot": int(hp.size),
-              "refractory": n_refr, "outside": int(np.sum(~inside))}
+              "refractory": n_refr, "outside": int(inside.size - order.size - n_refr)}
     return EventStream(ev, ids[order], rows_all[order], kind[order],
-                       np.concatenate([tt, t_cl, t_hot])[order], uv_true_all[order], uv_all[order],
-                       bear_all[order], np.concatenate([sp, np.full(n_cl + hp.size, np.nan)])[order],
+                       np.concatenate([tt, t_cl, t_hot])[order], np.concatenate([uv_true, uv_cl, uv_hot])[order],
+                       uv_all[order], bear_all[order], np.concatenate([sp, np.full(n_off, np.nan)])[order],
                        MappingProxyType(counts))
