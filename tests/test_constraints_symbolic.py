@@ -1,4 +1,4 @@
-"""The symbolic derivations (derivations/constraints.py) and the numeric constraint matrices of
+"""The symbolic derivations (derivations/constraints/) and the numeric constraint matrices of
 eventgeom.constraints agree.
 
 * every symbolic identity reduces to zero on fully symbolic parameters (Cayley and quaternion

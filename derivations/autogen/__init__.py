@@ -1,20 +1,13 @@
 """A Python elimination-template generator (after Larsson et al.'s automatic generator).
 
-Stages (each a function ``stage(result) -> result`` adding to one :class:`GeneratorResult`):
-
-1. :func:`~.zp.instantiate` -- random integer data, the equations' coefficients in ``Z_p``;
-2. :func:`~.zp.groebner` -- reduced Gröbner basis (SymPy, grevlex, ``modulus=p``);
-3. :func:`~.basis.quotient_basis` -- standard monomials ``B`` and the solution count;
-4. :func:`~.elimination.template` -- action unknown, reducible monomials ``x B \\ B``, the
-   expanded and then greedily reduced elimination template (exact rank tests in ``Z_p``);
-5. :func:`~.elimination.verify` -- the template's action matrix equals the Gröbner normal forms;
-6. :func:`~.finalise.coefficients` -- coefficient expressions and C0/C1 fill index arrays;
-7. :func:`~.finalise.finalise` -- action-matrix extraction and solution read-out indices;
-8. :func:`~.codegen.codegen` -- the Python module source;
-9. :func:`~.check.check` (optional) -- log10 residual histograms of the generated solver.
-
-All options live in :class:`GeneratorOptions`. Monomials are exponent tuples
-(:mod:`.monomials`); exact ``Z_p`` algebra is :mod:`.modp`; :mod:`.report` draws templates.
+:func:`run` applies the stages, each ``stage(result) -> result`` adding to one
+:class:`GeneratorResult`: ``zp.instantiate`` (integer data, ``Z_p`` coefficients), ``zp.groebner``
+(SymPy, grevlex), ``basis.quotient_basis`` (standard monomials, solution count),
+``elimination.template`` and ``elimination.verify`` (expanded, greedily reduced template; exact
+rank tests and action matrix checked in ``Z_p``), ``finalise.coefficients`` and
+``finalise.finalise`` (fill and read-out index arrays), ``codegen.codegen`` (the module source);
+``check.check`` optionally adds residual histograms. Options: :class:`GeneratorOptions`.
+Building blocks: :mod:`.monomials`, :mod:`.modp`, :mod:`.loader`; pictures: :mod:`.report`.
 See ``notes/elimination-templates.md``.
 """
 

@@ -1,23 +1,16 @@
 """``abs_pol``: rotation from event-plane normals by the stationary points of a quartic cost.
 
-Each slice ``i`` (one 3D line of direction ``d_i`` in the world, seen by an event plane of unit
-normal ``n_i`` in the camera) gives the orthogonality constraint ``n_i' R d_i = 0``. With the
-*unnormalised* Cayley rotation (``R = R~(s) / (1 + s's)``)::
+Each slice ``i`` (line direction ``d_i`` in the world, event-plane normal ``n_i`` in the camera)
+gives ``n_i' R d_i = 0``; with the unnormalised Cayley rotation ``R~(s) = (1 - s's) I + 2 [s]x +
+2 s s'`` (``R = R~ / (1 + s's)``) that is ``a(n_i, d_i)' v(s) = 0``, with :data:`MONOMIALS`
+``v(s) = (s1^2, s1 s2, s1 s3, s2^2, s2 s3, s3^2, s1, s2, s3, 1)`` and ``a(n, d) = K kron(n, d)``
+(:data:`K` is ``(10, 9)``, ``kron(n, d)[3 j + k] = n_j d_k``). The cost ``v(s)' A v(s)``,
+``A = sum_i a_i a_i'``, costs the same for any ``S >= 3`` slices; its half gradient is three
+cubics with up to 27 complex roots.
 
-    R~(s) = (1 - s's) I + 2 [s]x + 2 s s',        s = (s1, s2, s3),
-
-the constraint is a quadric in ``s``: ``n_i' R~(s) d_i = a(n_i, d_i)' v(s)`` where
-
-    v(s) = (s1^2, s1 s2, s1 s3, s2^2, s2 s3, s3^2, s1, s2, s3, 1)       (:data:`MONOMIALS`)
-
-(degree-2 monomials first, each degree in grevlex order) and ``a(n, d) = K kron(n, d)`` is linear
-in the nine products ``n_j d_k`` (``kron(n, d)[3 j + k] = n_j d_k``; :data:`K` is ``(10, 9)``).
-The cost ``sum_i (a_i' v(s))^2 = v(s)' A v(s)`` with ``A = sum_i a_i a_i'`` (symmetric 10 x 10)
-costs the same for any number of slices ``S >= 3``. Its three partial derivatives
-``(1/2) d/ds_k v' A v`` are cubics with up to 27 (complex) common roots.
-
-Data layout: the 55 entries of the upper triangle of ``A`` in row-major order
-(``A[0,0], A[0,1], ..., A[0,9], A[1,1], ..., A[9,9]``), i.e. ``A[np.triu_indices(10)]``.
+Data layout: ``A[np.triu_indices(10)]`` (55 values, upper triangle row-major); :func:`pack`
+builds it (dtype-generic: integer slices give the exact integer data of the ``Z_p`` stage).
+Notes: ``notes/elimination-templates.md``.
 """
 
 from __future__ import annotations

@@ -1,27 +1,14 @@
 """``abs_pol_normalised``: stationary points of the *normalised* orthogonality cost (a study).
 
-``abs_pol`` minimises the unnormalised cost ``g(s) = sum_i (n_i' R~(s) d_i)^2 = v(s)' A v(s)``;
-the true orthogonality cost of the unit rotation ``R = R~(s) / (1 + s's)`` is
-
-    f(s) = g(s) / (1 + s's)^2 .
-
-Its gradient vanishes where ``(1 + s's) dg/ds_k - 4 g s_k = 0`` (three quintics). That system is
-*not* zero-dimensional: on the complex cone ``1 + s's = 0`` it reduces to ``g s_k = 0``, so the
-whole curve ``{1 + s's = 0, g = 0}`` is a spurious solution component. A lower-degree form without
-it comes from the quaternion view: ``R~(s)`` is the quaternion rotation of ``q = (s, 1)``
-(unnormalised), so ``g(s) = F(s, 1)`` for the quartic form ``F(q) = sum_i (n_i' R(q) d_i)^2`` and
-the critical points of ``f`` are the eigenvectors ``grad F(q) = lambda q`` of ``F`` on S^3. With
-``q_4 = 1``, ``lambda = dF/dq_4 = 4 g - s . grad g`` (Euler), so
+The true cost of the unit rotation is ``f(s) = g(s) / (1 + s's)^2`` with ``abs_pol``'s
+``g(s) = v(s)' A v(s)``. Its direct gradient system (three quintics, :func:`quintic_equations`)
+carries a spurious curve ``{1 + s's = 0, g = 0}``; the quaternion view (eigenvectors of the
+quartic form ``F(q)``, ``q = (s, 1)``) gives three *quartics* without it,
 
     E_k(s) = dg/ds_k - s_k (4 g(s) - s . grad g(s)) = 0,      k = 1, 2, 3,
 
-three *quartics* (the quartic part of ``g`` cancels in ``4 g - s . grad g``, which is a cubic).
-Away from ``1 + s's = 0`` they are equivalent to the quintics above. A generic quartic form in
-four variables has ``((4 - 1)^4 - 1) / (4 - 2) = 40`` eigenvector classes (Cartwright-Sturmfels),
-so up to 40 solutions versus 27 for ``abs_pol``; :func:`derivations.autogen.run` confirms the
-count over Z_p for our special (sum-of-squares) quartic.
-
-Data: the same 55 entries ``A[np.triu_indices(10)]`` as ``abs_pol`` (same ``pack``).
+with up to 40 solutions (the count of a generic quartic form in four variables; confirmed over
+Z_p). Data and ``pack`` as ``abs_pol``. Derivation: ``notes/elimination-templates.md``.
 """
 
 from __future__ import annotations
