@@ -226,8 +226,8 @@ def test_degenerate_and_bad_input() -> None:
     P = rng.uniform(-1, 1, (5, 3)) + [0, 0, 6]
     par = Lines3D.from_endpoints(P, P + [1.0, 0.0, 0.0])
     n = par.image_lines(Pose.identity())
-    h = np.cross(n, rng.normal(size=(5, 3)))
-    h = np.repeat(h / h[:, 2:], 2, axis=0)
+    h = np.cross(np.repeat(n, 2, axis=0), rng.normal(size=(10, 3)))  # two distinct events per line
+    h = h / h[:, 2:]
     o = Observations(np.arange(5), np.zeros(5), n, np.zeros(5, int), np.repeat(np.arange(5), 2), h,
                      np.zeros(10))
     with pytest.raises(DegenerateError, match="parallel"):
@@ -237,8 +237,9 @@ def test_degenerate_and_bad_input() -> None:
     D = rng.normal(size=(5, 3))
     conc = Lines3D.from_endpoints(np.tile(X, (5, 1)), X + D)
     n = conc.image_lines(Pose.identity())
+    Xe = np.concatenate([X + 0.3 * D, X - 0.3 * D]).reshape(2, 5, 3).transpose(1, 0, 2).reshape(10, 3)
     o = Observations(np.arange(5), np.zeros(5), n, np.zeros(5, int), np.repeat(np.arange(5), 2),
-                     np.repeat(np.tile(X / X[2], (5, 1)), 2, axis=0), np.zeros(10))
+                     Xe / Xe[:, 2:], np.zeros(10))  # two points of each line
     with pytest.raises(DegenerateError, match="independent equations in t"):
         ap.abs_pol(conc, o)
 

@@ -18,6 +18,10 @@ Three configurations make the absolute pose from lines ill-posed:
     (metres).
 
 ``eps = 0`` is exactly degenerate; ``eps = 1`` is about as generic as the reference's scenes.
+The planar case (``degeneracy-planar``, :func:`eventgeom.simulate.planar_scene`) varies the view angle of
+a planar map from head-on to grazing. :func:`reliability_summary` scores the solvers' ``reliable`` verdict
+over the study.
+
 Everything else follows the reference protocol of :func:`eventgeom.simulate.reference_scene`
 (same camera, pose and velocity distributions, window times, events uniform on the segments,
 pixel and time noise), so the study isolates the geometry.
@@ -30,7 +34,8 @@ from numpy.typing import NDArray
 
 from ..geometry import Pose, Velocity, rot_zyx
 
-__all__ = ["KINDS", "degenerate_segments", "camera_segments_scene", "degenerate_scene"]
+__all__ = ["KINDS", "degenerate_segments", "camera_segments_scene", "degenerate_scene", "reliability_summary",
+           "WRONG_DEG"]
 
 Array = NDArray[np.float64]
 
@@ -127,3 +132,39 @@ def degenerate_scene(rng: np.random.Generator, kind: str = "parallel", eps: floa
     """
     seg_c = degenerate_segments(rng, kind, eps, n_lines)
     return camera_segments_scene(rng, seg_c, n_samples, n_events, max_time, pixel_noise, time_noise, normal_fit)
+
+
+#: A pose more than this far off (rotation, degrees) is wrong in :func:`reliability_summary`.
+WRONG_DEG = 2.0
+
+
+def reliability_summary(frames: dict, wrong_deg: float = WRONG_DEG) -> object:
+    """How well the ``reliable`` verdict separates good from wrong poses, per method.
+
+    Parameters
+    ----------
+    frames : dict of str to DataFrame
+        Per-trial tables of the degeneracy sweeps (columns of :data:`eventgeom.experiments.sweeps.COLUMNS`).
+    wrong_deg : float
+        Rotation error above which a pose is wrong.
+
+    Returns
+    -------
+    DataFrame
+        Per pose method with a verdict: ``results`` (solved trials), ``reliable`` (fraction flagged reliable),
+        ``wrong_but_reliable`` (fraction of the reliable results that are wrong; target <= 0.1 %),
+        ``good_but_unreliable`` (fraction of the good results flagged unreliable; target <= 5 %),
+        ``wrong`` (fraction of all results that are wrong).
+    """
+    import pandas as pd
+
+    df = pd.concat(list(frames.values()), ignore_index=True)
+    df = df[(df["kind"] == "pose") & (df["status"] == "ok") & df["reliable"].notna()]
+    rows = []
+    for m, g in df.groupby("method"):
+        rel = g["reliable"].to_numpy(float) > 0.5
+        wrong = g["rot_deg"].to_numpy(float) > wrong_deg
+        rows.append(dict(method=m, results=len(g), reliable=rel.mean(),
+                         wrong_but_reliable=(wrong & rel).sum() / max(rel.sum(), 1),
+                         good_but_unreliable=(~wrong & ~rel).sum() / max((~wrong).sum(), 1), wrong=wrong.mean()))
+    return pd.DataFrame(rows).set_index("method") if rows else pd.DataFrame()

@@ -233,24 +233,27 @@ def degeneracy_figure(frames: Mapping[str, Any], methods: Sequence[str] = ("abs_
     Notes
     -----
     Top row: median rotation error (``vel_opt``: angular velocity error, %) with the
-    interquartile range; bottom row: median condition number reported by each solver's
-    ``SolveInfo`` (where it reports one). ``eps = 0`` is drawn at the left edge, labelled 0.
+    interquartile range; middle row: median condition number reported by each solver's
+    ``SolveInfo`` (where it reports one); bottom row: the fraction of results the solver flags
+    ``reliable``. ``eps = 0`` is drawn at the left edge, labelled 0. The planar study
+    (``degeneracy-planar``) varies the view angle instead, on a linear axis.
     """
     names = list(frames)
-    fig = Figure(figsize=(4.3 * len(names), 7), layout="constrained")
-    axes = fig.subplots(2, len(names), squeeze=False)
+    fig = Figure(figsize=(4.3 * len(names), 9.5), layout="constrained")
+    axes = fig.subplots(3, len(names), squeeze=False)
     for j, name in enumerate(names):
         df = frames[name]
+        planar = name.endswith("planar")
         vals = np.sort(df["value"].unique())
         pos_vals = vals[vals > 0]
         zero_at = pos_vals.min() / 3 if pos_vals.size else 1e-4
-        xmap = {v: (v if v > 0 else zero_at) for v in vals}
+        xmap = {v: (v if (v > 0 or planar) else zero_at) for v in vals}
         for m in methods:
             sub = df[df["method"] == m]
             if not len(sub) or not np.any(sub["status"] == "ok"):
                 continue
             metric = "omega_pct" if sub["kind"].iloc[0] == "velocity" else "rot_deg"
-            xs, med, lo, hi, cond = [], [], [], [], []
+            xs, med, lo, hi, cond, rel = [], [], [], [], [], []
             for v in vals:
                 r = sub[sub["value"] == v]
                 e = r.loc[r["status"] == "ok", metric].to_numpy(float)
@@ -266,6 +269,9 @@ def degeneracy_figure(frames: Mapping[str, Any], methods: Sequence[str] = ("abs_
                 hi.append(q[2])
                 c = r.loc[r["status"] == "ok", "condition"].to_numpy(float)
                 cond.append(np.median(c) if np.any(np.isfinite(c)) else np.nan)
+                fl = r.loc[r["status"] == "ok", "reliable"].to_numpy(float) if "reliable" in r else np.zeros(0)
+                fl = fl[np.isfinite(fl)]
+                rel.append(fl.mean() if fl.size else np.nan)
             color, label = _style(m)
             if metric == "omega_pct":
                 color = "black"
@@ -277,20 +283,27 @@ def degeneracy_figure(frames: Mapping[str, Any], methods: Sequence[str] = ("abs_
                             color=color, alpha=0.15)
             if np.any(np.isfinite(cond)):
                 axes[1, j].plot(xs, cond, "o" + ls, color=color, ms=3, label=label)
-        for ax in axes[:, j]:
-            ax.set_xscale("log")
-            ax.set_yscale("log")
+            if np.any(np.isfinite(rel)):
+                axes[2, j].plot(xs, rel, "o" + ls, color=color, ms=3, label=label)
+        for i, ax in enumerate(axes[:, j]):
+            if not planar:
+                ax.set_xscale("log")
+            if i < 2:
+                ax.set_yscale("log")
             ticks = [xmap[v] for v in vals]
             ax.set_xticks(ticks)
             ax.set_xticklabels([_fmt(v) for v in vals], fontsize=7, rotation=45)
             ax.minorticks_off()
             ax.grid(True, alpha=0.3)
-            ax.invert_xaxis()
+            if not planar:
+                ax.invert_xaxis()
         kind = name.removeprefix("degeneracy-")
         axes[0, j].set_title(f"{kind}: {df['trial'].nunique()} trials")
         axes[0, j].set_ylabel("median rotation error (deg)")
         axes[1, j].set_ylabel("median reported condition number")
-        axes[1, j].set_xlabel("eps (distance from degeneracy) →0")
+        axes[2, j].set_ylabel("fraction flagged reliable")
+        axes[2, j].set_ylim(-0.05, 1.05)
+        axes[2, j].set_xlabel("view angle (deg) → grazing" if planar else "eps (distance from degeneracy) →0")
     axes[0, 0].legend(fontsize=6)
     if axes[1, 0].get_legend_handles_labels()[0]:
         axes[1, 0].legend(fontsize=6)

@@ -713,8 +713,9 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
         normalised orthogonality chi^2 ``sum_s r_s^2 / (sig2 |W_s' R d_s|^2) / S``
         (over the slices with ``n_s != 0``) above ``chi2_redo``, or no valid candidate, sets ``redo``.
     mirror_N : (B, 3); mirror : bool (B,)
-        Where ``mirror``, every candidate ``R`` also gives ``R Rot_N(180 deg)`` (``N = mirror_N``): the
-        mirror pose of planar line directions, which the orthogonality residuals cannot tell apart.
+        Where ``mirror``, every candidate ``R`` also gives ``R Rot_N(180 deg)`` (``N = mirror_N``, then
+        polished as the roots): the mirror pose of planar line directions, which the orthogonality
+        residuals cannot tell apart.
 
     Returns
     -------
@@ -801,8 +802,8 @@ def pol_candidates(roots, frames, d, m, n, G, W, w2, imag_tol, n_fallback, polis
                 for i in range(3):
                     sr[i] = roots[bi, f, j, i].real
                 R = mm3(_cayley_R(sr), frames[f])
-                if polish_steps > 0:
-                    R = _polish(R, d[bi], n[bi], W[bi], polish_steps, weighted)
+            if polish_steps > 0:
+                R = _polish(R, d[bi], n[bi], W[bi], polish_steps, weighted)
             if not np.all(np.isfinite(R)):
                 keep[q] = False
                 Rk[q] = np.eye(3)

@@ -25,7 +25,8 @@ from ..lines import Lines3D
 from ..observations import Observations
 
 __all__ = ["PLANAR_TOL", "MIRROR_TOL", "Plane", "fit_plane", "mirror_axis", "mirrored", "planar_pose",
-           "MIN_LINES_PLANAR", "PLANAR_SEED_TOL"]
+           "MIN_LINES_PLANAR", "PLANAR_SEED_TOL",
+           "MIRROR_TOL_MINIMAL"]
 
 Array = NDArray[np.float64]
 
@@ -38,6 +39,9 @@ PLANAR_SEED_TOL = 0.3
 #: Line directions within this RMS angle (radians) of one plane: the polynomial solvers add the mirror
 #: ``R Rot_N(180 deg)`` of every candidate (the orthogonality cost cannot distinguish them).
 MIRROR_TOL = 0.1
+#: The same for ``abs_pol_minimal``, whose every candidate must satisfy its three constraints: its
+#: mirrors are polished by Newton steps, which converge from this close.
+MIRROR_TOL_MINIMAL = 0.01
 #: Fewest lines of the planar linear method.
 MIN_LINES_PLANAR = 4
 

@@ -114,7 +114,7 @@ from ._common import (
     refine_pose,
     usable_slices,
 )
-from ._planar import MIRROR_TOL
+from ._planar import MIRROR_TOL, MIRROR_TOL_MINIMAL
 from ._verdict import fit_noise, pose_verdict
 
 __all__ = ["abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult"]
@@ -282,7 +282,7 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     verify = np.full(B, -1.0) if (W is None or sig2 is None) else np.maximum(sig2, SIGMA2_FLOOR)
     large = LARGE_ROOT_POLISHED if polish_steps > 0 else LARGE_ROOT
 
-    mN, mirror = _mirror_axes(d)
+    mN, mirror = _mirror_axes(d, MIRROR_TOL if core_name == "abs_pol" else MIRROR_TOL_MINIMAL)
 
     def candidates(s: Array, idx: NDArray[np.intp] | None, Qs: Array) -> BatchResult:
         sub = (lambda x: x) if idx is None else (lambda x: x[idx])
@@ -313,9 +313,9 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     return out
 
 
-def _mirror_axes(d: Array) -> tuple[Array, NDArray[np.bool_]]:
+def _mirror_axes(d: Array, tol: float = 0.1) -> tuple[Array, NDArray[np.bool_]]:
     """Per instance, the normal ``N`` (B, 3) of the best-fit plane of the slices' directions ``d``
-    (B, S, 3; zero rows pad) and whether they lie within :data:`~._planar.MIRROR_TOL` (RMS sine) of it:
+    (B, S, 3; zero rows pad) and whether they lie within ``tol`` (RMS sine) of it:
     then ``R`` and ``R Rot_N(180 deg)`` have (nearly) the same orthogonality residuals and both are
     candidates (the mirror pose of a planar map, :mod:`eventgeom.solvers._planar`)."""
     nrm = np.linalg.norm(d, axis=-1, keepdims=True)
@@ -323,7 +323,7 @@ def _mirror_axes(d: Array) -> tuple[Array, NDArray[np.bool_]]:
     _, sv, Vt = np.linalg.svd(dn, full_matrices=False)
     count = np.maximum(np.count_nonzero(nrm[..., 0] > 0, axis=-1), 1)
     rms = sv[:, -1] / np.sqrt(count) if sv.shape[-1] == 3 else np.zeros(len(d))
-    return np.ascontiguousarray(Vt[:, -1]), rms <= MIRROR_TOL
+    return np.ascontiguousarray(Vt[:, -1]), rms <= tol
 
 
 # ---------------------------------------------------------------------------- checks
