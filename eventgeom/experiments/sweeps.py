@@ -56,7 +56,7 @@ __all__ = ["Sweep", "SWEEPS", "EXTRA_SWEEPS", "MAIN_SWEEPS", "DEFAULTS", "POSE_M
            "register_cli", "main_sweep", "COLUMNS", "SCHEMA_VERSION", "measure_runtime", "summary",
            "RUNTIME_METHODS"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: The reference test setting (keywords of :func:`eventgeom.simulate.reference_scene`).
 DEFAULTS: dict[str, Any] = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
@@ -64,7 +64,7 @@ DEFAULTS: dict[str, Any] = dict(n_lines=20, n_samples=20, n_events=15, max_time=
 
 #: Columns of the per-trial table, in order.
 COLUMNS = ["sweep", "setting", "value", "trial", "method", "kind", "pose_src", "rot_deg", "trans_pct",
-           "omega_pct", "v_pct", "time_us", "condition", "n_solutions", "status"]
+           "omega_pct", "v_pct", "time_us", "condition", "n_solutions", "reliable", "status"]
 
 
 def fast_mode() -> bool:
@@ -93,7 +93,8 @@ class Sweep:
         Fixed keywords (default: :data:`DEFAULTS`).
     scene : str
         ``"reference"`` (:func:`eventgeom.simulate.reference_scene`) or
-        ``"degenerate:<kind>"`` (:func:`eventgeom.experiments.degeneracy.degenerate_scene`).
+        ``"degenerate:<kind>"`` (:func:`eventgeom.experiments.degeneracy.degenerate_scene`) or
+        ``"planar"`` (:func:`eventgeom.simulate.planar_scene`).
     methods : tuple of str or None
         Methods run (default: all of :data:`POSE_METHODS` and :data:`VELOCITY_METHODS`).
     trials : int
@@ -144,6 +145,9 @@ _NOISE_FREE = dict(DEFAULTS, pixel_noise=0.0, time_noise=0.0)
 _DEGEN_EPS = (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001, 0.0)
 _DEGEN_BASE = dict(n_lines=10, n_samples=10, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
 _DEGEN_METHODS = _POSE_ONLY + ("vel_lin", "vel_opt")
+#: The planar case of the degeneracy study: a planar map in a world frame of its own, head-on to grazing.
+_PLANAR_ANGLES = (0.0, 15.0, 30.0, 45.0, 60.0, 70.0, 80.0)
+_PLANAR_BASE = dict(n_lines=10, n_samples=10, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
 
 #: Studies beyond the paper: noise-free stability, and the degeneracy study.
 EXTRA_SWEEPS: dict[str, Sweep] = {
@@ -153,6 +157,9 @@ EXTRA_SWEEPS: dict[str, Sweep] = {
                                 base=dict(_DEGEN_BASE), scene=f"degenerate:{k}", methods=_DEGEN_METHODS,
                                 trials=200, fast_trials=6, log_x=True)
        for k in ("parallel", "concurrent", "coplanar")},
+    "degeneracy-planar": Sweep("degeneracy-planar", "view_angle_deg", _PLANAR_ANGLES,
+                               "view angle from the plane's normal (deg)", base=dict(_PLANAR_BASE), scene="planar",
+                               methods=_DEGEN_METHODS, trials=200, fast_trials=6),
 }
 SWEEPS.update(EXTRA_SWEEPS)
 
@@ -236,6 +243,8 @@ class _Trial:
     #: Timing run (:func:`measure_runtime`): solvers are called as a user calls them, with their
     #: defaults -- no diagnostics (``return_info``) and no per-method frame generator.
     timing: bool = False
+    #: ``SolveInfo.reliable`` of the last call (1.0 / 0.0; NaN when the solver gives no verdict).
+    reliable: float = float("nan")
 
     def method_rng(self, name: str) -> np.random.Generator:
         """A generator of its own for method ``name`` (so methods do not perturb each other)."""
@@ -244,12 +253,14 @@ class _Trial:
     def call(self, fn: Callable[..., Any], name: str, *args: Any, **kw: Any) -> tuple[list[Any], float, int]:
         """Call solver ``fn`` (registered as ``name``) with diagnostics and its own frame generator
         (if it takes one), or plainly in a timing run; -> (results, condition, n)."""
+        self.reliable = float("nan")
         if self.timing:
             res = list(fn(*args, **kw))
             return res, np.nan, len(res)
         if _accepts(fn, "rng"):
             kw["rng"] = self.method_rng(name)
-        return _info_call(fn, *args, **kw)
+        res, cond, n, self.reliable = _info_call(fn, *args, **kw)
+        return res, cond, n
 
     @property
     def key(self) -> int:
@@ -258,15 +269,17 @@ class _Trial:
         return self._key
 
 
-def _info_call(fn: Callable[..., Any], *args: Any, **kw: Any) -> tuple[list[Any], float, int]:
-    """Call a solver, with ``return_info=True`` if it accepts it; -> (results, condition, n)."""
+def _info_call(fn: Callable[..., Any], *args: Any, **kw: Any) -> tuple[list[Any], float, int, float]:
+    """Call a solver, with ``return_info=True`` if it accepts it; -> (results, condition, n, reliable)
+    (``reliable``: 1.0 / 0.0 from ``SolveInfo.reliable``, NaN without a verdict)."""
     if _accepts(fn, "return_info"):
         res, info = fn(*args, return_info=True, **kw)
         cond = float(getattr(info, "condition", np.nan))
         n = int(getattr(info, "n_candidates", len(res)))
-        return list(res), cond, n
+        rel = getattr(info, "reliable", None)
+        return list(res), cond, n, float("nan") if rel is None else float(bool(rel))
     res = list(fn(*args, **kw))
-    return res, np.nan, len(res)
+    return res, np.nan, len(res), float("nan")
 
 
 def _solver_method(solver: str, *, refine: bool | None = None, all_windows: bool = False,
@@ -399,6 +412,9 @@ def _make_scene(sweep: Sweep, setting: int, rng: np.random.Generator) -> Any:
     if sweep.scene.startswith("degenerate:"):
         from .degeneracy import degenerate_scene
         return degenerate_scene(rng, kind=sweep.scene.split(":", 1)[1], **kw)
+    if sweep.scene == "planar":
+        from ..simulate import planar_scene
+        return planar_scene(rng, **kw)
     raise ValueError(f"unknown scene generator {sweep.scene!r}")
 
 
@@ -406,7 +422,7 @@ def _row(sweep: Sweep, setting: int, trial: int, method: Method, **kw: Any) -> d
     row: dict[str, Any] = dict(sweep=sweep.name, setting=setting, value=float(sweep.values[setting]),
                                trial=trial, method=method.name, kind=method.kind, pose_src="",
                                rot_deg=np.nan, trans_pct=np.nan, omega_pct=np.nan, v_pct=np.nan,
-                               time_us=np.nan, condition=np.nan, n_solutions=0, status="ok")
+                               time_us=np.nan, condition=np.nan, n_solutions=0, reliable=np.nan, status="ok")
     row.update(kw)
     return row
 
@@ -463,6 +479,7 @@ def run_trial(sweep: str | Sweep, setting: int, trial: int, *, seed: int = 0,
         t0 = time.perf_counter()
         try:
             assert m.run is not None
+            tr.reliable = float("nan")
             res, cond, nsol = m.run(tr)
             dt = (time.perf_counter() - t0) * 1e6
             if not res:
@@ -471,7 +488,7 @@ def run_trial(sweep: str | Sweep, setting: int, trial: int, *, seed: int = 0,
             tr.poses[n] = p
             rows.append(_row(sw, setting, trial, m, rot_deg=rotation_error_deg(scene.pose.R, p.R),
                              trans_pct=translation_error_pct(scene.pose.t, p.t), time_us=dt,
-                             condition=cond, n_solutions=nsol))
+                             condition=cond, n_solutions=nsol, reliable=tr.reliable))
         except Exception as exc:  # recorded, never fatal: a failure is a result
             rows.append(_row(sw, setting, trial, m, status=_status(exc)))
     est_src, est_pose = "", None
@@ -504,7 +521,7 @@ def run_trial(sweep: str | Sweep, setting: int, trial: int, *, seed: int = 0,
         t0 = time.perf_counter()
         try:
             fn = get_solver(m.solver)
-            res, cond, nsol = _info_call(fn, scene.lines, scene.obs, pose)
+            res, cond, nsol, rel = _info_call(fn, scene.lines, scene.obs, pose)
             dt = (time.perf_counter() - t0) * 1e6
             if not res:
                 raise DegenerateError("no solution")
@@ -512,7 +529,7 @@ def run_trial(sweep: str | Sweep, setting: int, trial: int, *, seed: int = 0,
             rows.append(_row(sw, setting, trial, m, pose_src=src,
                              omega_pct=velocity_error_pct(scene.velocity.omega, vel.omega),
                              v_pct=velocity_error_pct(scene.velocity.v, vel.v), time_us=dt,
-                             condition=cond, n_solutions=nsol))
+                             condition=cond, n_solutions=nsol, reliable=rel))
         except Exception as exc:
             rows.append(_row(sw, setting, trial, m, pose_src=src, status=_status(exc)))
     return rows
