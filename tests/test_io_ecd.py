@@ -471,3 +471,17 @@ def test_shipped_recording_bundle():
     # README fact: frames are dim, peak brightness about 113/255
     assert 60 < int(img.max()) < 200
     assert load_ecd().folder == folder
+
+
+def test_recording_with_camera_offset_replaces_only_the_trajectory(tmp_path):
+    from eventgeom import PinholeCamera
+    from eventgeom.io import EcdRecording, Trajectory
+
+    ts = np.linspace(0.0, 1.0, 11)
+    traj = Trajectory(ts, np.column_stack([ts, 0 * ts, 0 * ts]), np.tile([0.0, 0.0, 0.0, 1.0], (11, 1)))
+    rec = EcdRecording(tmp_path, PinholeCamera.from_params(200, 200, 120, 90, 240, 180), EventArray.empty(),
+                       traj, np.zeros(0), [])
+    off = rec.with_camera_offset([0.0, 0.01, 0.0])
+    assert off.camera is rec.camera and off.events is rec.events and off.folder == rec.folder
+    np.testing.assert_allclose(off.trajectory.poses_at([0.5])[1], traj.poses_at([0.5])[1] - [0.0, 0.01, 0.0])
+    np.testing.assert_array_equal(rec.trajectory.camera_offset, np.zeros(3))  # rec itself unchanged
