@@ -356,3 +356,31 @@ def test_contrast_from_the_map_column():
     s = event_stream(rng, m, tr, reference_camera())
     p4, p9 = np.unique(s.events.p[s.line_id == 4]), np.unique(s.events.p[s.line_id == 9])
     assert p4.size == 1 and p9.size == 1 and p4[0] != p9[0]
+
+
+def test_committed_wall_map_along_the_recorded_trajectory():
+    """The wall map (read as a LineMap) along the recording's ground truth, through its distorted camera."""
+    from pathlib import Path
+
+    from eventgeom import dataset_dir
+    from eventgeom.io import Trajectory, read_calib
+    from eventgeom.paths import DataNotFoundError
+
+    try:
+        d = dataset_dir()
+    except DataNotFoundError as e:
+        pytest.skip(str(e))
+    if not (d / "calib.txt").is_file() or not (d / "groundtruth.txt").is_file():
+        pytest.skip(f"no calib.txt / groundtruth.txt in {d}")
+    cam = read_calib(d / "calib.txt")
+    m = LineMap.read(Path(__file__).resolve().parent.parent / "eventgeom" / "data" / "ecd_shapes_rotation_map.txt")
+    off = np.array([float(v) for v in m.meta["camera_offset"].split()[:3]])
+    tr = Trajectory.from_tum(d / "groundtruth.txt").with_camera_offset(off)
+    rng = np.random.default_rng(170)
+    for t0 in (5.0, 55.0):  # slow (~40 deg/s) and fast (~370 deg/s) parts of the recording
+        s = event_stream(rng, m, tr, cam, t_start=t0, t_end=t0 + 0.05)
+        assert len(s) > 1000 and np.unique(s.line_id).size > 20
+        Xc = _true_points_camera(s, m, tr)
+        err = cam.fx * np.abs(Xc / Xc[:, 2:3] - s.bearing_true).max()
+        assert err < 1e-9
+        assert np.all((s.events.x >= 0) & (s.events.x < 240) & (s.events.y >= 0) & (s.events.y < 180))
