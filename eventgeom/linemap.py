@@ -64,7 +64,9 @@ class LineMap:
         Names without white space (e.g. ``"door_left"``), or ``None``.
     meta : mapping str -> str, optional
         Free header fields (``# key: value`` lines of the file); keys are names
-        ``[A-Za-z_][A-Za-z0-9_.-]*`` other than ``columns``; values may hold newlines.
+        ``[A-Za-z_][A-Za-z0-9_.-]*`` other than ``columns``; values may hold newlines. Two keys
+        have a place of their own in the file: ``title`` (its first line) and ``column_notes``
+        (continuation lines of ``# columns:``).
     columns : mapping str -> array-like (L,), optional
         Named per-segment numbers (e.g. the wall map's ``n_frames``, ``support``); integer arrays
         stay int64, anything else becomes float64. Names as for ``meta``, not ``id``, ``label``
@@ -288,7 +290,7 @@ class LineMap:
 
         Format (UTF-8, white-space separated, one segment per row)::
 
-            # eventgeom line map                       <- free comment lines are ignored
+            # eventgeom line map                       <- a first free comment is meta["title"]
             # frame: world = motion-capture frame      <- '# key: value' lines become meta[key]
             #   more text                              <- '#' + 2 or more spaces continues the last key
             # columns: id x0 y0 z0 x1 y1 z1 support label
@@ -299,8 +301,9 @@ class LineMap:
         string without spaces); every other name is a numeric per-segment column
         (:attr:`columns`; integer when all its values are). Without a ``# columns:`` line, rows are
         ``id x0 y0 z0 x1 y1 z1 [label]``. Lines continuing ``# columns:`` are kept as
-        ``meta["column_notes"]``. The committed wall map (``x0 .. z1 n_frames support``, ``# plane:``
-        and ``# camera_offset:`` header lines) is such a file.
+        ``meta["column_notes"]``; other free comment lines are ignored. The committed wall map
+        (``x0 .. z1 n_frames support``, ``# plane:`` and ``# camera_offset:`` header lines) is such
+        a file.
 
         Raises
         ------

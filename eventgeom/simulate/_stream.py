@@ -292,6 +292,11 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
     EventStream
         Events sorted by time with per-event ground truth.
 
+    Notes
+    -----
+    Long sequences can be simulated window by window (``t_start``, ``t_end``) with the same
+    ``contrast`` passed each time; the refractory state does not carry across calls.
+
     Raises
     ------
     ValueError
