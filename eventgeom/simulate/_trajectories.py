@@ -42,7 +42,7 @@ def _peak_speed_deg(times: Array, rot: Rotation) -> float:
 
 
 def random_trajectory(rng: np.random.Generator, duration: float, max_speed_deg_s: float, *,
-                      look_at: Any = (0.0, 0.0, 0.0), distance: float = 1.0, view_dir: Any = None,
+                      look_at: Any = (0.0, 0.0, 0.0), distance: float | None = None, view_dir: Any = None,
                       max_angle_deg: float = 10.0, max_shift: float = 0.05, t0: float = 0.0,
                       sample_rate: float | None = None, n_components: int = 3) -> Trajectory:
     """A smooth random camera motion looking at ``look_at``, peak angular speed ``max_speed_deg_s``.
@@ -65,8 +65,10 @@ def random_trajectory(rng: np.random.Generator, duration: float, max_speed_deg_s
         Peak angular speed, degrees per second (> 0; up to 1,000 and beyond).
     look_at : array-like (3,) or LineMap
         Target point in the world frame; a map means its :meth:`~LineMap.centroid`.
-    distance : float
-        Camera-to-target distance (map unit).
+    distance : float, optional
+        Camera-to-target distance (map unit). Default 1, or for a map 3 times the RMS distance of
+        its endpoints from their centroid (a map of size 1 then fills about half of a 640 x 480,
+        f = 800 image).
     view_dir : array-like (3,), optional
         Direction from the camera to the target (world frame). Default: random; for a planar
         ``look_at`` map, its plane normal pointing at the plane (either side) tilted by up to 20°.
@@ -85,6 +87,9 @@ def random_trajectory(rng: np.random.Generator, duration: float, max_speed_deg_s
         Camera-to-world samples; ``poses_at`` gives world-to-camera poses.
     """
     duration, speed = float(duration), float(max_speed_deg_s)
+    if distance is None:
+        X = look_at.segments.reshape(-1, 3) if isinstance(look_at, LineMap) else None
+        distance = 1.0 if X is None else 3.0 * float(np.sqrt(np.mean(np.sum((X - X.mean(0)) ** 2, 1))))
     for name, val in (("duration", duration), ("max_speed_deg_s", speed), ("distance", distance),
                       ("max_angle_deg", max_angle_deg)):
         if not (np.isfinite(val) and val > 0):
