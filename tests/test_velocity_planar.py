@@ -44,7 +44,7 @@ def test_noise_free_planar_velocity(angle, n_lines):
 @pytest.mark.parametrize("solver", [vel_opt, vel_lin])
 def test_one_pixel_planar_velocity_is_right_or_flagged(solver):
     """1 px, 1 ms on planar scenes from head-on to oblique, 3 to 20 lines: every velocity more than 20 %
-    wrong reports rel_std >= FLAG (measured: the smallest rel_std of a > 10 % error is 0.055 over 1280
+    wrong reports rel_std >= FLAG (measured: the smallest rel_std of a > 10 % error is 0.055 over 640
     scenes), and the flag is not always raised: oblique views of 20 lines give rel_std < 0.2 in most
     scenes. For vel_opt the reported 1-sigma is honest: error / sigma has median ~0.9 (checked < 1.5)."""
     rng = np.random.default_rng(80)

@@ -839,9 +839,15 @@ def main_sweep(args: argparse.Namespace) -> int:
         names = [n for n in EXTRA_SWEEPS if n.startswith("degeneracy")]
     else:
         names = [args.name]
+    import sys
+
     from ..cli import UserError, check_writable_dir
 
-    out = Path(check_writable_dir(args.out, "--out"))  # before any trial runs
+    try:
+        out = Path(check_writable_dir(args.out, "--out"))  # before any trial runs
+    except UserError as exc:
+        print(f"python -m eventgeom sweep: error: {exc}", file=sys.stderr)
+        return 2
     frames = {}
     for n in names:
         sw = _get_sweep(n)
@@ -849,7 +855,8 @@ def main_sweep(args: argparse.Namespace) -> int:
             try:
                 df = load_results(out, n)
             except FileNotFoundError as exc:
-                raise UserError(f"--redraw: {exc}") from None
+                print(f"python -m eventgeom sweep: error: --redraw: {exc}", file=sys.stderr)
+                return 2
         else:
             trials = args.trials if (args.trials is not None and n in MAIN_SWEEPS) else None
             if args.trials is not None and n not in MAIN_SWEEPS:
