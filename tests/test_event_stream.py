@@ -44,8 +44,8 @@ def _true_points_camera(stream, m, tr):
 def test_noise_free_events_lie_on_their_segment(seed, kind, speed, camera):
     rng = np.random.default_rng(seed)
     cam = reference_camera() if camera == "ref" else DISTORTED
-    m, tr = _scene(rng, kind, speed, duration=0.3 if speed < 100 else 0.03)
-    s = event_stream(rng, m, tr, cam, threshold_px=2.0 if speed > 500 else 1.0)
+    m, tr = _scene(rng, kind, speed, duration=0.2 if speed < 100 else 0.02)
+    s = event_stream(rng, m, tr, cam, threshold_px=4.0 if camera == "ref" else 1.0)  # ~1e4-1e5 events
     line = s.is_line
     assert line.sum() > 500 and np.all(line)
     Xc = _true_points_camera(s, m, tr)
