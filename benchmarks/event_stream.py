@@ -4,9 +4,8 @@ Simulates a random map (3D and planar, ``--lines`` segments) seen by the referen
 (640 x 480, f = 800) along a random trajectory at ``--speed`` deg/s, with 1 px noise, 20 %
 clutter, 10 us timestamp jitter, a 100 us refractory period and 5 hot pixels, long enough for
 about ``--events`` events; prints the median over ``--repeat`` runs of the wall time, the events
-produced and the rate (M events/s), and the share of the time spent per stage is not broken
-down (profile with cProfile for that). The first run also compiles the refractory filter
-(numba, cached on disk) and is not counted.
+produced and the rate (M events/s). A first, shorter run loads (or compiles, once per machine)
+the simulator's numba loops and is not counted.
 
 Usage::
 
