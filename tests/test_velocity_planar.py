@@ -82,3 +82,29 @@ def test_head_on_is_the_hard_case():
             rels.append(info.detail["rel_std"])
         med[angle] = (np.median(errs), np.median(rels))
     assert med[0.0][0] > med[60.0][0] and med[0.0][1] > med[60.0][1], med
+
+
+@pytest.mark.parametrize("solver", [vel_opt, vel_lin])
+def test_reliable_verdict(solver):
+    """SolveInfo.reliable (rel_std < REL_STD_MAX = 0.1): on planar scenes at 1 px no vel_opt result flagged
+    reliable is more than 10 % wrong (measured 0 of 123), vel_lin none more than 20 % (0 of 21); on the
+    reference protocol's scene (20 lines, 20 windows, 1 px, 1 ms) vel_opt is reliable in >= 85 % of the
+    scenes (measured 97 %) and every unreliable result says why."""
+    from eventgeom.simulate import reference_scene
+    from eventgeom.solvers.vel_lin import REL_STD_MAX
+
+    rng = np.random.default_rng(82)
+    bound = 10 if solver is vel_opt else 20
+    for angle in ANGLES:
+        for n_lines in (4, 12, 20):
+            for sc in _scenes(rng, 4, n_lines=n_lines, pixel_noise=1.0, time_noise=1e-3, view_angle_deg=angle):
+                (s,), info = solver(sc.lines, sc.obs, sc.pose, return_info=True)
+                err = max(velocity_error_pct(sc.velocity.omega, s.omega), velocity_error_pct(sc.velocity.v, s.v))
+                assert info.reliable == (info.detail["rel_std"] < REL_STD_MAX)
+                assert not info.reliable or err <= bound, (angle, n_lines, err, info.detail["rel_std"])
+                assert info.reliable or "uncertainty" in info.reasons[0]
+    if solver is vel_opt:
+        ok = [vel_opt(sc.lines, sc.obs, sc.pose, return_info=True)[1].reliable
+              for sc in (reference_scene(rng, n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
+                                         time_noise=1e-3) for _ in range(20))]
+        assert np.mean(ok) >= 0.85

@@ -33,13 +33,26 @@ from ..lines import Lines3D
 from ..observations import Observations
 from ._common import SolveInfo, check_problem
 
-__all__ = ["vel_lin", "MIN_LINES", "T0_FAR"]
+__all__ = ["vel_lin", "MIN_LINES", "T0_FAR", "REL_STD_MAX", "velocity_verdict"]
 
 MIN_LINES = 3
 
 #: ``t0`` may lie at most this many times the slices' time span away from the nearest slice time
 #: (an extrapolation over more windows than this is taken for a ``t0`` left unset on an absolute clock).
 T0_FAR = 100.0
+
+#: A velocity is reliable when its 1-sigma uncertainty is below this fraction of the estimate, for both
+#: omega and v (``SolveInfo.detail["rel_std"]``; measured in ``notes/velocity.md``: no vel_opt result
+#: under it was more than 10 % wrong on planar and 3D scenes at 1 px).
+REL_STD_MAX = 0.1
+
+
+def velocity_verdict(rel_std: float) -> tuple[bool, tuple[str, ...]]:
+    """``(reliable, reasons)`` of a velocity from its relative uncertainty (see :data:`REL_STD_MAX`)."""
+    if rel_std < REL_STD_MAX:
+        return True, ()
+    return False, (f"uncertainty: 1 sigma = {100 * rel_std:.3g} % of the velocity > {100 * REL_STD_MAX:g} % (the "
+                   "data do not determine it: few lines, a plane seen head-on, or little motion for the noise)",)
 
 
 def _lstsq_svd(A: np.ndarray, b: np.ndarray, what: str) -> tuple[np.ndarray, float]:
@@ -121,7 +134,8 @@ def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = F
         least-squares condition numbers; ``detail`` adds the 1-sigma ``std_omega``, ``std_v`` of each
         least-squares step (from its residuals; the first-order bias is not included) and
         ``rel_std``, the larger of ``|std_omega|/|omega|`` and ``|std_v|/|v|`` (large: the data do not
-        determine the velocity, e.g. few lines of a plane seen head-on).
+        determine the velocity, e.g. few lines of a plane seen head-on); ``reliable`` is
+        ``rel_std < REL_STD_MAX`` (:func:`velocity_verdict`).
     t0 : float, optional
         Reference time (absolute seconds) of ``pose`` and of the constant-velocity model;
         default ``obs.t0``. The solver works with ``tau = t - t0``.
@@ -151,8 +165,10 @@ def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = F
         std_w = _std(Aw, Aw @ omega - bw)
         rel = max(float(np.linalg.norm(std_w) / max(np.linalg.norm(omega), 1e-300)),
                   float(np.linalg.norm(std_v) / max(np.linalg.norm(v), 1e-300)))
+        ok, reasons = velocity_verdict(rel)
         return sol, SolveInfo(np.array([r @ r]), max(c1, c2), 1, {"cond_omega": c1, "cond_v": c2,
-                                                                  "std_omega": std_w, "std_v": std_v, "rel_std": rel})
+                                                                  "std_omega": std_w, "std_v": std_v, "rel_std": rel},
+                              reliable=ok, reasons=reasons)
     return sol
 
 

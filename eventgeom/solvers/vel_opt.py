@@ -30,7 +30,7 @@ from ..geometry import Pose, Velocity
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import SolveInfo, _kernels  # compiled, imported on first use
-from .vel_lin import check_velocity_problem, vel_lin
+from .vel_lin import check_velocity_problem, vel_lin, velocity_verdict
 
 __all__ = ["vel_opt"]
 
@@ -54,7 +54,8 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
         ``detail`` the 1-sigma ``std_omega`` (rad/s, (3,)) and ``std_v`` (m/s, (3,)) from
         ``s^2 (J'J)^-1`` (``s^2`` the residual variance) and ``rel_std``, the larger of
         ``|std_omega|/|omega|`` and ``|std_v|/|v|``: a velocity not determined by the data (few lines
-        of a plane seen head-on, little motion for the noise) shows as a large ``rel_std``.
+        of a plane seen head-on, little motion for the noise) shows as a large ``rel_std``;
+        ``reliable`` is ``rel_std < REL_STD_MAX`` (:func:`~eventgeom.solvers.vel_lin.velocity_verdict`).
     residual : {"distance", "algebraic"}
         ``"distance"`` (default): each event's point-to-line distance, the maximum-likelihood
         residual under pixel noise. ``"algebraic"``: ``h . l`` as the reference does (its lines
@@ -120,7 +121,8 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
         dof = max(r.shape[0] - 6, 1)
         std = np.sqrt((r @ r) / dof * np.sum((Vt / sv[:, None]) ** 2, axis=0))  # sqrt diag(s^2 (J'J)^-1)
         detail = {"nfev": sol.nfev, "status": sol.status, **_uncertainty(x, std)}
-        return out, SolveInfo(np.array([2 * sol.cost]), cond, 1, detail)
+        ok, reasons = velocity_verdict(detail["rel_std"])
+        return out, SolveInfo(np.array([2 * sol.cost]), cond, 1, detail, reliable=ok, reasons=reasons)
     return out
 
 
