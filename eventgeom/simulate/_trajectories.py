@@ -77,7 +77,7 @@ def random_trajectory(rng: np.random.Generator, duration: float, max_speed_deg_s
     t0 : float
         First sample time (absolute seconds, like a recording's clock).
     sample_rate : float, optional
-        Samples per second; default such that a sample step rotates at most 0.1 degree (at least 1 kHz).
+        Samples per second; default such that a sample step rotates at most about 0.3 degree (at least 1 kHz).
     n_components : int
         Sinusoids per axis.
 
@@ -113,7 +113,7 @@ def random_trajectory(rng: np.random.Generator, duration: float, max_speed_deg_s
     view_dir = view_dir / np.linalg.norm(view_dir)
     amp = np.radians(max_angle_deg)
     f0 = max(np.radians(speed) / (2 * np.pi * amp), 1.0 / duration)  # Hz, so that ~1 period fits
-    rate = sample_rate if sample_rate is not None else max(1000.0, 1.5 * speed / 0.1)
+    rate = sample_rate if sample_rate is not None else max(1000.0, speed / 0.3)
     n = max(int(np.ceil(duration * rate)) + 1, 3)
     times = t0 + np.linspace(0.0, duration, n)
     tau = times - t0
