@@ -8,8 +8,9 @@ A pose is *reliable* unless one of these holds (each adds a reason to ``SolveInf
 * ``rotation bound`` / ``translation bound``: the 3-sigma bound of its covariance
   ``sigma^2 (J'J)^-1`` (``J``: every event's distance in the left perturbation ``R <- exp([d]x) R``
   and ``t``; ``sigma^2`` the larger of the residual and plane-fit noise estimates) exceeds
-  :data:`ROTATION_BOUND_DEG` degrees, or :data:`TRANSLATION_BOUND_REL` times the distance to the lines
-  (near-degenerate geometry: parallel, concurrent, or coplanar with the camera centre).
+  :data:`ROTATION_BOUND_DEG` degrees, or that of the camera centre exceeds :data:`TRANSLATION_BOUND_REL`
+  times the distance to the lines (near-degenerate geometry: parallel, concurrent, or coplanar with the
+  camera centre).
 
 Measurements behind the bounds: ``notes/reliability.md``.
 """
@@ -25,7 +26,8 @@ from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
 
-__all__ = ["Verdict", "pose_verdict", "fit_noise", "RESIDUAL_MAX", "ROTATION_BOUND_DEG", "TRANSLATION_BOUND_REL"]
+__all__ = ["Verdict", "pose_verdict", "fit_noise", "event_depth", "RESIDUAL_MAX", "ROTATION_BOUND_DEG",
+           "TRANSLATION_BOUND_REL"]
 
 Array = NDArray[np.float64]
 
@@ -53,11 +55,14 @@ class Verdict:
     sigma : float
         Event noise used, normalised coordinates (multiply by the focal length for pixels).
     rotation_bound_deg, translation_bound : float
-        3-sigma bounds (``inf`` when the geometry does not determine the pose).
+        3-sigma bounds of the rotation (degrees) and of the camera centre (world units; ``inf`` when the
+        geometry does not determine the pose).
     front : float
         Fraction of events in front of the camera.
     residual_ratio : float
         Pose RMS distance over the plane fits' noise (``nan`` without an estimate).
+    depth : float
+        Median distance of the events' points from the camera (:func:`event_depth`).
     """
 
     reliable: bool
@@ -68,6 +73,7 @@ class Verdict:
     translation_bound: float
     front: float
     residual_ratio: float
+    depth: float
 
 
 def fit_noise(obs: Observations) -> tuple[float, float]:
@@ -82,6 +88,20 @@ def fit_noise(obs: Observations) -> tuple[float, float]:
     if dof <= 0:
         return float("nan"), 0.0
     return float(dist @ dist / dof), dof
+
+
+def event_depth(lines: Lines3D, obs: Observations, pose: Pose) -> float:
+    """Median distance from the camera centre to the events' points on their lines (world units).
+
+    The point of line ``l = R m + [t]x R d`` seen along ``h`` is ``lambda h`` with
+    ``lambda = l . (h x a) / |h x a|^2``, ``a = R d``."""
+    a = (lines.d[obs.slice_line] @ pose.R.T)[obs.event_slice]
+    b = (lines.m[obs.slice_line] @ pose.R.T)[obs.event_slice]
+    h = obs.event_bearing
+    l = b + np.cross(pose.t, a)
+    hxa = np.cross(h, a)
+    lam = np.einsum("ei,ei->e", l, hxa) / np.maximum(np.einsum("ei,ei->e", hxa, hxa), 1e-300)
+    return float(np.median(np.abs(lam) * np.linalg.norm(h, axis=1)))
 
 
 def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) -> Verdict:
@@ -114,12 +134,14 @@ def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) ->
     else:
         cov = s2 * (V / w) @ V.T
         rb = float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
-        tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[3:, 3:])[-1], 0.0)))
-    depth = float(np.linalg.norm(pose.transform(lines.closest_points()[obs.lines_used]).mean(axis=0)))
+        # camera centre c = -R' t: dc = -R' [t]x delta - R' dt (frame invariant, unlike t's own bound)
+        Jc = -pose.R.T @ np.concatenate([np.cross(np.eye(3), pose.t), np.eye(3)], axis=1)  # [t]x, I
+        tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(Jc @ cov @ Jc.T)[-1], 0.0)))
+    depth = event_depth(lines, obs, pose)
     if not rb <= ROTATION_BOUND_DEG:
         reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
                        "degenerate or too few events)")
     if not tb <= TRANSLATION_BOUND_REL * max(depth, 1e-300):
         reasons.append(f"translation bound: 3 sigma = {tb:.3g} > {TRANSLATION_BOUND_REL} x the distance to the "
                        f"lines ({depth:.3g})")
-    return Verdict(not reasons, tuple(reasons), cov, float(np.sqrt(s2)), rb, tb, float(front), ratio)
+    return Verdict(not reasons, tuple(reasons), cov, float(np.sqrt(s2)), rb, tb, float(front), ratio, depth)

@@ -182,7 +182,8 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
         f0 = float(pose_scores(lines, obs, poses[0].R[None], poses[0].t[None], orth_weight)[1][0])
         v = pose_verdict(lines, obs, poses[0], f0)
         detail.update(dropped_slices=dropped, covariance=v.covariance, rotation_bound_deg=v.rotation_bound_deg,
-                      translation_bound=v.translation_bound, sigma=v.sigma)
+                      translation_bound=v.translation_bound, sigma=v.sigma,
+                      depth=v.depth)
         reasons = v.reasons
         if detail["planar"] and detail["n_lines"] < MIN_LINES:
             reasons += (f"weak geometry: {detail['n_lines']} coplanar lines; below {MIN_LINES} the planar linear "

@@ -413,7 +413,7 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
                      detail={"translation_conditions": np.asarray(conds),
                              "second_pass": bool(res.second_pass[0]), "covariance": v.covariance,
                              "rotation_bound_deg": v.rotation_bound_deg, "translation_bound": v.translation_bound,
-                             "sigma": v.sigma, **extra},
+                             "sigma": v.sigma, "depth": v.depth, **extra},
                      reliable=v.reliable, reasons=v.reasons)
     return poses, info
 
