@@ -384,3 +384,38 @@ def test_committed_wall_map_along_the_recorded_trajectory():
         err = cam.fx * np.abs(Xc / Xc[:, 2:3] - s.bearing_true).max()
         assert err < 1e-9
         assert np.all((s.events.x >= 0) & (s.events.x < 240) & (s.events.y >= 0) & (s.events.y < 180))
+
+
+def test_event_windows_behave_as_one_stream():
+    from eventgeom.simulate import event_windows, random_hot_pixels
+
+    rng = np.random.default_rng(180)
+    m, tr = _scene(rng, speed=300.0, duration=0.06)
+    cam = reference_camera()
+    r = 1e-3
+    wins = list(event_windows(rng, m, tr, cam, 0.007, refractory=r, hot_pixels=3, hot_pixel_rate=2e4,
+                              clutter_fraction=0.1))
+    assert len(wins) == 9  # 0.06 / 0.007, the last one shorter
+    t = np.concatenate([w.events.t for w in wins])
+    assert np.all(np.diff(t) >= 0) and t[0] >= tr.time_range[0] and t[-1] <= tr.time_range[1]
+    x = np.concatenate([w.events.x for w in wins]).astype(np.int64)
+    y = np.concatenate([w.events.y for w in wins]).astype(np.int64)
+    pix = y * 640 + x
+    o = np.lexsort((t, pix))
+    gaps = np.diff(t[o])[np.diff(pix[o]) == 0]
+    assert gaps.min() >= r * (1 - 1e-12)  # the dead time holds across window borders
+    hot = [set(zip(w.events.x[w.kind == KIND_HOT], w.events.y[w.kind == KIND_HOT])) for w in wins]
+    assert all(h == hot[0] for h in hot) and len(hot[0]) == 3  # the same hot pixels in every window
+    # as many line events as one call over the whole range (same rates; Poisson error)
+    whole = event_stream(rng, m, tr, cam, clutter_fraction=0.1)
+    n_w = sum(w.counts["line"] for w in wins)
+    n_1 = whole.counts["line"]
+    assert abs(n_w - n_1) < 5 * np.sqrt(n_w + n_1)
+    fixed = random_hot_pixels(rng, cam, 2)
+    s = event_stream(rng, m, tr, cam, hot_pixels=fixed, hot_pixel_rate=1e4)
+    hp = s.kind == KIND_HOT
+    assert set(zip(s.events.x[hp], s.events.y[hp], s.events.p[hp])) == set(map(tuple, fixed.tolist()))
+    with pytest.raises(ValueError, match="hot_pixels"):
+        event_stream(rng, m, tr, cam, hot_pixels=[[700, 0, 1]])
+    with pytest.raises(ValueError, match="pixel_state"):
+        event_stream(rng, m, tr, cam, refractory=r, pixel_state=np.zeros(10))

@@ -8,10 +8,20 @@
 
 from ._planar import planar_scene, planar_segments
 from ._reference import Scene, async_scene, reference_camera, reference_scene, scene_from_segments
-from ._stream import KIND_CLUTTER, KIND_HOT, KIND_LINE, EventStream, event_stream, random_occlusions
+from ._stream import (
+    KIND_CLUTTER,
+    KIND_HOT,
+    KIND_LINE,
+    EventStream,
+    event_stream,
+    event_windows,
+    random_hot_pixels,
+    random_occlusions,
+)
 from ._trajectories import constant_velocity_trajectory, random_line_map, random_trajectory
 
 __all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene",
            "planar_scene", "planar_segments",
-           "event_stream", "EventStream", "random_occlusions", "KIND_LINE", "KIND_CLUTTER", "KIND_HOT",
+           "event_stream", "event_windows", "EventStream", "random_occlusions", "random_hot_pixels",
+           "KIND_LINE", "KIND_CLUTTER", "KIND_HOT",
            "random_trajectory", "constant_velocity_trajectory", "random_line_map"]

@@ -11,7 +11,7 @@ leaves out: ``notes/event-simulator.md``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
@@ -25,7 +25,8 @@ from ..camera import PinholeCamera
 from ..io import EventArray, Trajectory
 from ..linemap import LineMap
 
-__all__ = ["EventStream", "event_stream", "random_occlusions", "KIND_LINE", "KIND_CLUTTER", "KIND_HOT"]
+__all__ = ["EventStream", "event_stream", "event_windows", "random_occlusions", "random_hot_pixels", "KIND_LINE",
+           "KIND_CLUTTER", "KIND_HOT"]
 
 Array = NDArray[np.float64]
 
@@ -113,6 +114,61 @@ def random_occlusions(rng: np.random.Generator, line_map: LineMap, t_start: floa
     pick = rng.permutation(len(ids))[:n] if n <= len(ids) else rng.integers(0, len(ids), n)
     t0 = rng.uniform(t_start, t_end - duration, len(pick))
     return [(int(ids[i]), float(a), float(a + duration)) for i, a in zip(pick, t0)]
+
+
+def random_hot_pixels(rng: np.random.Generator, camera: PinholeCamera, n: int) -> NDArray[np.int64]:
+    """``n`` distinct random pixels with a random polarity each, rows ``(x, y, polarity)``, shape (n, 3)."""
+    if camera.width is None or camera.height is None:
+        raise ValueError("camera must have a width and a height (the sensor's size)")
+    if int(n) != n or n < 0:
+        raise ValueError(f"hot_pixels must be an integer >= 0, found {n!r}")
+    W, H = camera.width, camera.height
+    pix = rng.choice(W * H, size=int(n), replace=False)
+    return np.stack([pix % W, pix // W, rng.integers(0, 2, int(n))], axis=1).astype(np.int64)
+
+
+def _check_hot(hot: Any, W: int, H: int) -> NDArray[np.int64]:
+    a = np.asarray(hot)
+    if a.ndim != 2 or a.shape[1] != 3 or (a.size and not np.issubdtype(a.dtype, np.integer)):
+        raise ValueError(f"hot_pixels must be a count or integer rows (x, y, polarity) of shape (M, 3), found "
+                         f"shape {a.shape} dtype {a.dtype}")
+    a = a.astype(np.int64)
+    if a.size and ((a[:, 0] < 0).any() or (a[:, 0] >= W).any() or (a[:, 1] < 0).any() or (a[:, 1] >= H).any()
+                   or not np.isin(a[:, 2], (0, 1)).all()):
+        raise ValueError(f"hot_pixels: x must be in [0, {W}), y in [0, {H}), polarity 0 or 1")
+    return a
+
+
+def event_windows(rng: np.random.Generator, line_map: LineMap, trajectory: Trajectory, camera: PinholeCamera,
+                  window: float, *, t_start: float | None = None, t_end: float | None = None, contrast: Any = None,
+                  hot_pixels: Any = 0, **options: Any) -> Iterator[EventStream]:
+    """:func:`event_stream` over ``[t_start, t_end)`` in consecutive windows of ``window`` seconds.
+
+    The segments' contrasts and the hot pixels are drawn once, and the refractory state carries
+    from one window to the next, so the concatenated windows behave as one stream (except that
+    timestamp jitter is clipped to each window). ``options`` are those of :func:`event_stream`.
+
+    Yields
+    ------
+    EventStream
+        One per window, in time order.
+    """
+    window = _check("window", window, strict=True)
+    if not isinstance(line_map, LineMap):
+        line_map = LineMap(line_map)
+    r0, r1 = trajectory.time_range
+    t_start = r0 if t_start is None else float(t_start)
+    t_end = r1 if t_end is None else float(t_end)
+    if contrast is None:
+        col = line_map.columns.get("contrast")
+        contrast = np.sign(col) if col is not None else rng.choice([-1.0, 1.0], len(line_map))
+    hot = random_hot_pixels(rng, camera, hot_pixels) if np.ndim(hot_pixels) == 0 else hot_pixels
+    state = np.full(camera.width * camera.height, -np.inf)
+    n = max(1, int(np.ceil((t_end - t_start) / window - 1e-9)))
+    for i in range(n):
+        a, b = t_start + i * window, (t_end if i == n - 1 else t_start + (i + 1) * window)
+        yield event_stream(rng, line_map, trajectory, camera, t_start=a, t_end=b, contrast=contrast,
+                           hot_pixels=hot, pixel_state=state, **options)
 
 
 def _clip_window(camera: PinholeCamera) -> tuple[float, float, float, float]:
@@ -240,8 +296,9 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
                  t_start: float | None = None, t_end: float | None = None, threshold_px: float = 1.0,
                  contrast: Any = None, pixel_noise: float = 0.0, time_jitter: float = 0.0,
                  refractory: float = 0.0, clutter_fraction: float = 0.0, clutter_rate: float = 0.0,
-                 hot_pixels: int = 0, hot_pixel_rate: float = 1000.0, occlusions: Any = (),
-                 near: float = 0.01, dt: float = 5e-4, max_events: int = 50_000_000) -> EventStream:
+                 hot_pixels: Any = 0, hot_pixel_rate: float = 1000.0, occlusions: Any = (),
+                 near: float = 0.01, dt: float = 5e-4, max_events: int = 50_000_000,
+                 pixel_state: NDArray[np.float64] | None = None) -> EventStream:
     """Simulate the events a sensor would report while ``trajectory`` views ``line_map``.
 
     Parameters
@@ -274,9 +331,10 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
         Uniform background events (pixels and times uniform, random polarity) in this expected
         fraction of line + clutter events (before the refractory filter). Or ``clutter_rate``:
         events per second on the whole sensor (not both).
-    hot_pixels : int
+    hot_pixels : int or array-like of int, shape (M, 3)
         Number of distinct random pixels that fire on their own, each a Poisson process of
-        ``hot_pixel_rate`` events/s with one polarity.
+        ``hot_pixel_rate`` events/s with one polarity; or the pixels themselves as rows
+        ``(x, y, polarity)`` (:func:`random_hot_pixels`).
     occlusions : sequence of (line id, t0, t1)
         The segment ``line id`` emits nothing while ``t0 <= t_true < t1`` (see :func:`random_occlusions`).
     near : float
@@ -286,6 +344,9 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
         event positions are exact at every event's own time whatever ``dt``.
     max_events : int
         Refuse (``ValueError``) to draw more line events than this.
+    pixel_state : ndarray of float64, shape (height * width,), optional
+        Time of each pixel's last emitted event (``-inf``: none), read and updated in place by
+        the refractory filter: pass the same array to consecutive windows (:func:`event_windows`).
 
     Returns
     -------
@@ -294,8 +355,8 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
 
     Notes
     -----
-    Long sequences can be simulated window by window (``t_start``, ``t_end``) with the same
-    ``contrast`` passed each time; the refractory state does not carry across calls.
+    Long sequences are best simulated window by window, :func:`event_windows` (the same
+    contrasts, hot pixels and refractory state in every window; memory bounded by a window).
 
     Raises
     ------
@@ -325,8 +386,6 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
         raise ValueError(f"clutter_fraction must be in [0, 1), found {clutter_fraction!r}")
     if clutter_fraction > 0 and clutter_rate > 0:
         raise ValueError("give clutter_fraction or clutter_rate, not both")
-    if int(hot_pixels) != hot_pixels or hot_pixels < 0:
-        raise ValueError(f"hot_pixels must be an integer >= 0, found {hot_pixels!r}")
     L = len(line_map)
     if contrast is None:
         col = line_map.columns.get("contrast")
@@ -337,6 +396,11 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
     occ = np.asarray(occlusions, float).reshape(-1, 3) if len(occlusions) else np.zeros((0, 3))
     occ_rows = line_map.index_of(occ[:, 0].astype(np.int64)) if occ.size else np.zeros(0, np.int64)
     W, H = camera.width, camera.height
+    hot_xyp = (random_hot_pixels(rng, camera, hot_pixels) if np.ndim(hot_pixels) == 0 else
+               _check_hot(hot_pixels, W, H))
+    if pixel_state is not None and (not isinstance(pixel_state, np.ndarray) or pixel_state.dtype != np.float64
+                                    or pixel_state.shape != (W * H,)):
+        raise ValueError(f"pixel_state must be a float64 array of shape ({W * H},) (height * width)")
 
     # ---- line events: where and when, then exact positions at their own times
     # steps: a regular grid plus the trajectory's own sample times, so that within a step the
@@ -373,12 +437,11 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
     uv_cl = np.stack([pix % W, pix // W], 1) + rng.uniform(-0.5, 0.5, (n_cl, 2))
     t_cl = rng.uniform(t_start, t_end, n_cl)
     p_cl = rng.integers(0, 2, n_cl).astype(np.int8)
-    hot = rng.choice(W * H, size=int(hot_pixels), replace=False) if hot_pixels else np.zeros(0, np.int64)
-    n_hot = rng.poisson(hot_pixel_rate * (t_end - t_start), hot.size)
-    hp = np.repeat(hot, n_hot)
-    uv_hot = np.stack([hp % W, hp // W], 1).astype(float)
+    n_hot = rng.poisson(hot_pixel_rate * (t_end - t_start), hot_xyp.shape[0])
+    hp = np.repeat(np.arange(hot_xyp.shape[0]), n_hot)
+    uv_hot = hot_xyp[hp, :2].astype(float)
     t_hot = rng.uniform(t_start, t_end, hp.size)
-    p_hot = np.repeat(rng.integers(0, 2, hot.size), n_hot).astype(np.int8)
+    p_hot = hot_xyp[hp, 2].astype(np.int8)
 
     # ---- merge, round to pixels, drop what noise pushed off the sensor, sort, dead time
     n_off = n_cl + hp.size
@@ -396,7 +459,8 @@ def event_stream(rng: np.random.Generator, line_map: LineMap, trajectory: Trajec
         from ._compiled import refractory_keep
 
         pix = y.astype(np.int64) * W + x
-        keep = refractory_keep(pix[order], t_sorted, refractory, W * H)
+        state = np.full(W * H, -np.inf) if pixel_state is None else pixel_state
+        keep = refractory_keep(pix[order], t_sorted, refractory, state)
         n_refr = int(order.size - keep.sum())
         order, t_sorted = order[keep], t_sorted[keep]
     kind = np.concatenate([np.full(n_line, KIND_LINE, np.int8), np.full(n_cl, KIND_CLUTTER, np.int8),
