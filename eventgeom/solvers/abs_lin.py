@@ -1,37 +1,14 @@
-"""abs_lin: linear absolute pose from orthogonality ``n.(R d) = 0`` and collinearity
-``h.(R m) + h.(E d) = 0`` rows, ``E = [t]x R``.
+"""abs_lin: linear absolute pose from orthogonality ``n . (R d) = 0`` and collinearity
+``h . (R m) + h . (E d) = 0`` rows, ``E = [t]x R``.
 
-Method
-------
-Stack one orthogonality row ``(d (x) n)`` per slice and one collinearity row
-``[m (x) h, d (x) h]`` per event into ``M [vec R; vec E] = 0`` (18 unknowns up to scale).
-The null vector of ``M`` (right singular vector with the smallest singular value, computed
-from the 18 x 18 QR factor of ``M``) holds ``vec R`` and ``vec E``; ``vec R`` is eliminated
-(discarded: it is not a rotation under noise) and ``E`` is taken from the null vector. (We
-measured the alternative, eliminating ``vec R`` by a Schur complement before the SVD: slightly
-less accurate, 0.54 vs 0.51 degrees median on the reference protocol.) ``E`` is decomposed
-into its two rotation candidates (``U W V'`` and ``U W' V'``, the twisted pair), ``t`` is
-recovered for each by linear least squares on the collinearity rows, and the candidates are
-ranked by the pose cost (:mod:`eventgeom.solvers._common`). With ``refine=True`` (default) the
-best candidate is polished by Levenberg-Marquardt on every event's point-to-line distance and
-the orthogonality residuals.
-
-Minimal data
-------------
-``vec R, vec E`` has 17 degrees of freedom up to scale. A line seen at one instant contributes
-one orthogonality row and two independent collinearity rows (its events lie on one image line:
-``h`` spans a 2-D space, whatever the number of events), i.e. 3 equations, so **6 lines** with
-**2 events each** (18 >= 17 equations) are needed; 5 lines give 15 < 17 and a null space of
-dimension >= 3. More slices of the same lines at the same instant add no independent equation
-(noise-free). All slices of ``obs`` are treated as one instant: pass ``obs.window(k)``.
-
-Planar maps
------------
-When the lines lie on one plane (``Plane.planarity`` <= ``PLANAR_TOL``, :mod:`._planar`) the 3D system
-loses rank: the planar linear method (a line homography, **4 lines** with 2 events each) gives ``R``
-and its mirror through the plane; both are ranked with the 3D method's candidates (when its system has
-full rank) by cheirality, then cost. Slices whose events do not determine an event plane are dropped
-(:func:`~._common.usable_slices`, counted in ``SolveInfo.detail["dropped_slices"]``).
+One orthogonality row ``d (x) n`` per slice and one collinearity row ``[m (x) h, d (x) h]`` per event
+give ``M [vec R; vec E] = 0``; ``E`` from the null vector (in a conditioned world frame) gives the
+twisted pair of rotations, ``t`` by least squares. **6 lines** with 2 events each (a line gives 3
+independent equations, 17 unknowns up to scale). For (nearly) planar maps a line homography (**4
+coplanar lines**, :mod:`._planar`) adds ``R`` and its mirror. Candidates are ranked by cheirality then
+the pose cost; ``refine`` polishes the best of each method by Levenberg-Marquardt. All slices of ``obs``
+are one instant (``obs.window(k)``); poses map world to camera. Derivation and measurements:
+``notes/abs_lin.md``, ``notes/planar.md``.
 """
 
 from __future__ import annotations

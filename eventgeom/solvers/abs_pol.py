@@ -1,90 +1,17 @@
-"""Absolute pose from event-plane normals: the polynomial (Cayley) solvers ``abs_pol`` and
-``abs_pol_minimal``, hand-written wrappers around the generated cores in :mod:`._gen`.
+"""abs_pol and abs_pol_minimal: absolute pose from event-plane normals, ``n_s . (R d_s) = 0``.
 
-Constraint (one line per slice, all slices at one instant): ``n_s . (R d_s) = 0``.
-
-* :func:`abs_pol` minimises ``sum_s (n_s' R~(s) d_s)^2`` over the unnormalised Cayley rotation
-  ``R~(s) = (1 - s's) I + 2[s]x + 2 s s'``; its three partial derivatives are three cubics in
-  ``s`` (up to 27 solutions), solved by the generated elimination template
-  :mod:`eventgeom.solvers._gen.abs_pol`.
-* :func:`abs_pol_minimal` solves the three quadrics ``n_i' R~(s) d_i = 0`` of exactly three slices
-  (up to 8 solutions), :mod:`eventgeom.solvers._gen.abs_pol_minimal` -- the minimal solver a
-  robust estimator samples with.
-
-Pipeline of both wrappers (steps 3-6 in compiled loops, :mod:`eventgeom.solvers._kernels`, over
-candidates, frames and batch instances):
-
-1. **Data** from the slices: ``n = obs.slice_normal``, ``d = lines.d[obs.slice_line]``. All slices
-   are treated as *one instant*: pass one window, ``obs.window(0)``.
-2. **180-degree guard.** Cayley parameters are infinite at 180 degrees and ill-conditioned near it.
-   The rotation is solved in a pre-rotated world frame: the line directions become ``Q_0 d``, the
-   core returns roots ``s`` of ``R Q_0'`` and ``R = R(s) Q_0``. If any root is large (complex
-   modulus > :data:`LARGE_ROOT_POLISHED` = 1e4 with the root polish, i.e. a solution within
-   ~0.01 degrees of 180 degrees in that frame; > :data:`LARGE_ROOT` = 100, ~1.1 degrees, without
-   it) or not finite, a second pass solves in three more frames ``Q_1..Q_3`` at once (one
-   batched core call) and the candidates of all four frames are ranked together. The four
-   frames' unit quaternions ``q_k`` are orthonormal in R^4; a rotation of quaternion ``q`` has
-   ``|s| = sqrt(1 - c_k^2) / c_k`` in frame ``k`` with ``c_k = |<q, q_k>|`` and
-   ``sum_k c_k^2 = 1``. A rotation badly conditioned in frame 0 (``c_0 < 0.01``) therefore has
-   ``max_{k>=1} c_k >= 0.577`` (``|s| <= 1.42``) in one of the others: every rotation, 180 degrees
-   included, is solved in a frame where it is well conditioned. Raw roots up to ``|s| = 100`` are
-   accurate in frame 0 (the eigenvector entries, monomials of ``s`` up to degree 6 for
-   ``abs_pol`` and 3 for the minimal solver, span ``|s|^6`` resp. ``|s|^3``); the root polish
-   (step 4) restores full precision from the larger ones: measured noise-free in frame 0, both
-   solvers reach ~1e-14 rad up to ``|s| = 1e5`` (``abs_pol`` fails beyond, the minimal solver
-   still not at 1e6), hence the threshold 1e4 when polishing; tested down to exactly 180 degrees
-   in ``tests/test_abs_pol.py``. The frames come from a fixed internal seed (deterministic
-   results) or from a caller-provided ``rng``. The second pass runs only when needed (with the
-   polish: about 0.1 % of ``abs_pol_minimal`` calls, whose genuine but wrong solutions are often
-   far from the truth, and rarer for ``abs_pol``; without it about 8 % and 1 %) and costs three
-   more core solves. Huge roots are turned into rotations without overflow.
-   *Verification* (``abs_pol`` only): the template itself can lose a root on a rare
-   ill-conditioned instance (about 2 in 10,000 noise-free instances, at ordinary rotations). The
-   event-plane fits give an estimate of the event noise ``sigma^2``; if the best candidate's
-   orthogonality residuals are implausible for it (mean ``r_s^2 / (sigma^2 a' C_s a)`` above
-   :data:`CHI2_REDO` = 1000, where ~1 is expected; see step 4 for ``C_s``), the second pass
-   runs as well. Under the reference protocol this never fires on the right rotation (largest
-   value seen ~2).
-3. **Real roots**: the core computes only the solutions whose action-matrix eigenvalue (the
-   Cayley parameter ``s_1``) is real to ``|Im| <= imag_tol * (1 + |lambda|)`` (a tolerance
-   relative to the root's magnitude: large roots, near 180 degrees in a frame, carry
-   proportionally larger rounding), from the eigenvalues and one inverse iteration each on a
-   reduced system (the generated ``solve(data, real_tol)``; all 27 eigenvectors cost 1.5x the
-   eigenvalues). If none passes, the ``n_fallback`` most nearly real ones are taken (a noisy
-   double root may split into a complex pair), at the real part of their eigenvalue.
-4. **Root polish** (``polish_steps`` Gauss-Newton steps, default 2): each real candidate ``R`` is
-   improved on the orthogonality residuals ``r_s = n_s . (R d_s)`` with the frame-free update
-   ``R <- exp([delta]x) R``, ``J_s = (R d_s) x n_s``. With ``weighted=True`` (default) the
-   residuals are weighted by their first-order inverse variance ``1 / (a' C_s a)``,
-   ``a = R d_s``, where ``sigma^2 C_s`` is the covariance of the total-least-squares event-plane
-   normal (the in-plane inverse event scatter; weights refreshed every step, so this is
-   iteratively reweighted least squares started from every algebraic root). The weighted cost
-   is the same polynomial system with ``n_s`` scaled by ``sqrt(w_s)``; since the weights depend
-   on ``R`` we do not re-solve it but polish each root of the unweighted one. Slices whose line
-   is short or has few events count less: under the reference protocol this lowers the median
-   rotation error from 0.14 to 0.10 degrees (``benchmarks/abs_pol_accuracy.py``). With
-   ``weighted=False`` the polish converges to the minimiser of the true (normalised)
-   orthogonality cost ``sum_s (n_s . R d_s)^2`` (the study in
-   ``notebooks/02_abs_pol_template.ipynb``); ``polish_steps=0`` returns the raw algebraic roots
-   (the minimiser of the unnormalised Cayley cost). On noise-free data the polish also restores
-   full precision of roots computed in a badly conditioned frame. This is not the ``refine``
-   polish: it uses the slices' normals only, never the events. Duplicates (one rotation found in
-   several frames) are merged.
-5. **Translation** of each candidate by linear least squares on the collinearity rows
-   ``((R d) x h) . t = -h . (R m)`` (the same estimate as
-   :func:`eventgeom.solvers._common.translation_lsq`, computed for all candidates at once from a
-   square root ``G_s`` of the per-slice scatter ``G_s' G_s = sum_e h_e h_e'``: three rows per slice
-   stand exactly for all its events; normal equations plus one step of iterative refinement).
-6. **Ranking** by the full pose cost of :mod:`eventgeom.solvers._common`
-   (``sum_e dist_e^2 + w^2 sum_s (n_s . R d_s)^2``), never by ground truth.
-7. Optional ``refine=True``: Levenberg-Marquardt polish (:func:`~._common.refine_pose`) of the
-   best three candidates -- skipping those whose cost is more than :data:`REFINE_COST_RATIO` = 100
-   times the lowest of the three (they start far from any better minimum; on 400 random problems
-   with 4-20 lines the best pose is the same as when refining all three) -- then re-ranked.
-
-Batched entry points :func:`abs_pol_batch` and :func:`abs_pol_minimal_batch` solve many slice
-subsets of one ``(lines, obs)`` at once (a RANSAC's minimal samples, or many independent instances
-concatenated into one problem) and return arrays instead of :class:`~eventgeom.Pose` lists.
+* :func:`abs_pol` finds every stationary point of ``sum_s (n_s' R~(s) d_s)^2`` over the unnormalised
+  Cayley rotation ``R~(s) = (1 - s's) I + 2[s]x + 2 s s'`` (three cubics, up to 27 solutions, generated
+  template :mod:`._gen.abs_pol`); :func:`abs_pol_minimal` solves ``n_i' R~(s) d_i = 0`` for exactly three
+  slices (three quadrics, up to 8, :mod:`._gen.abs_pol_minimal`) -- the sampler of a robust estimator.
+* Pipeline (``notes/abs_pol.md``): slice arrays; real roots in a pre-rotated frame (three more frames
+  when a root is near 180 degrees, the best candidate fails cheirality or its cost is implausible);
+  root polish on the orthogonality residuals (variance-weighted); the mirror ``R Rot_N(180 deg)`` of
+  every candidate when the directions are coplanar (planar maps, :mod:`._planar`); least-squares
+  translation; ranking by cheirality then the pose cost (:mod:`._common`); optional LM ``refine``.
+* All slices of ``obs`` are one instant (pass ``obs.window(k)``); poses map world to camera.
+* :func:`abs_pol_batch` / :func:`abs_pol_minimal_batch` solve many slice subsets of one problem at once
+  and return arrays (:class:`BatchResult`).
 """
 
 from __future__ import annotations
