@@ -1,6 +1,6 @@
 """eventgeom: absolute pose and velocity of an event camera from known 3D lines.
 
-Data model (see ``DESIGN.md``): :class:`Pose` (world to camera, ``X_c = R X_w + t``),
+Data model (see ``docs/architecture.md``): :class:`Pose` (world to camera, ``X_c = R X_w + t``),
 :class:`Velocity`, :class:`Lines3D` (Plücker), :class:`PinholeCamera`, :class:`Observations`
 (slices and events, struct of arrays). Solvers live in :mod:`eventgeom.solvers`.
 """

@@ -681,7 +681,7 @@ def test_eig_real_and_null_vector():
 
 
 def test_import_does_not_load_numba():
-    """DESIGN.md: numpy/scipy only at import time; the compiled kernels load on the first solve."""
+    """docs/architecture.md: numpy/scipy only at import time; the compiled kernels load on the first solve."""
     import subprocess
     import sys
 

@@ -35,7 +35,7 @@ Array = NDArray[np.float64]
 class _LazyKernels:
     """Stand-in for :mod:`eventgeom.solvers._kernels`, imported on first attribute access through
     :func:`eventgeom.solvers._loader.kernels` (which sets up numba's cache): the compiled kernels pull
-    in numba, which ``import eventgeom.solvers`` should not pay for until a solver runs (DESIGN.md:
+    in numba, which ``import eventgeom.solvers`` should not pay for until a solver runs (docs/architecture.md:
     numpy/scipy only at import time). Each attribute is fetched once, then read as a plain attribute."""
 
     def __getattr__(self, name: str) -> Any:
