@@ -21,10 +21,10 @@ import numpy as np
 
 from eventgeom import solvers
 from eventgeom.metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
-from eventgeom.simulate import reference_scene
+from eventgeom.simulate import REFERENCE_PROTOCOL, reference_scene
 
 DEMO = dict(n_lines=6, n_samples=10, n_events=2, max_time=0.01)
-REF = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+REF = dict(REFERENCE_PROTOCOL)
 
 
 def median_time(f: Callable[[], Any], min_time: float = 0.3, max_calls: int = 2000) -> float:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from eventgeom.simulate import reference_scene
+from eventgeom.simulate import REFERENCE_PROTOCOL, reference_scene
 
-REF_PROTOCOL = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+REF_PROTOCOL = dict(REFERENCE_PROTOCOL)
 
 
 @pytest.fixture

@@ -7,11 +7,11 @@ import pytest
 
 from eventgeom import DegenerateError, Observations
 from eventgeom.metrics import geodesic_error_deg, rotation_error_deg
-from eventgeom.simulate import reference_scene
+from eventgeom.simulate import REFERENCE_PROTOCOL, reference_scene
 from eventgeom.solvers import abs_lin, abs_pol, abs_pol_minimal
 from eventgeom.solvers._common import usable_slices
 
-REF = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+REF = dict(REFERENCE_PROTOCOL)
 
 
 def test_abs_pol_refined_on_clean_subsets_is_never_grossly_wrong():

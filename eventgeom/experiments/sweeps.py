@@ -49,6 +49,7 @@ import numpy as np
 from ..errors import DegenerateError
 from ..geometry import Pose, Velocity
 from ..metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
+from ..simulate import REFERENCE_PROTOCOL
 
 __all__ = ["Sweep", "SWEEPS", "EXTRA_SWEEPS", "MAIN_SWEEPS", "DEFAULTS", "POSE_METHODS",
            "VELOCITY_METHODS", "MissingSolver", "get_solver", "available_methods", "trial_rng",
@@ -59,8 +60,7 @@ __all__ = ["Sweep", "SWEEPS", "EXTRA_SWEEPS", "MAIN_SWEEPS", "DEFAULTS", "POSE_M
 SCHEMA_VERSION = 2
 
 #: The reference test setting (keywords of :func:`eventgeom.simulate.reference_scene`).
-DEFAULTS: dict[str, Any] = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
-                                time_noise=1e-3)
+DEFAULTS: dict[str, Any] = dict(REFERENCE_PROTOCOL)
 
 #: Columns of the per-trial table, in order.
 COLUMNS = ["sweep", "setting", "value", "trial", "method", "kind", "pose_src", "rot_deg", "trans_pct",
@@ -147,7 +147,7 @@ _DEGEN_BASE = dict(n_lines=10, n_samples=10, n_events=15, max_time=0.1, pixel_no
 _DEGEN_METHODS = _POSE_ONLY + ("vel_lin", "vel_opt")
 #: The planar case of the degeneracy study: a planar map in a world frame of its own, head-on to grazing.
 _PLANAR_ANGLES = (0.0, 15.0, 30.0, 45.0, 60.0, 70.0, 80.0)
-_PLANAR_BASE = dict(n_lines=10, n_samples=10, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+_PLANAR_BASE = dict(_DEGEN_BASE)
 
 #: Studies beyond the paper: noise-free stability, and the degeneracy study.
 EXTRA_SWEEPS: dict[str, Sweep] = {

@@ -25,7 +25,7 @@ from ..geometry import Pose, so3_exp
 from ..lines import Lines3D
 from ..metrics import geodesic_error_deg, rotation_error_deg, translation_error_pct
 from ..observations import Observations
-from ..simulate import reference_scene
+from ..simulate import REFERENCE_PROTOCOL, reference_scene
 from ..solvers import abs_pol, abs_pol_minimal
 
 __all__ = ["PROTOCOL", "VARIANTS", "TARGETS", "target_rotation", "with_rotation", "noise_free_instance",
@@ -34,8 +34,7 @@ __all__ = ["PROTOCOL", "VARIANTS", "TARGETS", "target_rotation", "with_rotation"
 
 Array = NDArray[np.float64]
 
-PROTOCOL: dict[str, float] = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
-                                  time_noise=1e-3)
+PROTOCOL: dict[str, float] = dict(REFERENCE_PROTOCOL)
 """Reference protocol scene (:func:`eventgeom.simulate.reference_scene` keywords); window 0 is solved."""
 
 VARIANTS: dict[str, dict[str, object]] = {

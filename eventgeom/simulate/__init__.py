@@ -7,7 +7,14 @@
 """
 
 from ._planar import planar_scene, planar_segments
-from ._reference import Scene, async_scene, reference_camera, reference_scene, scene_from_segments
+from ._reference import (
+    REFERENCE_PROTOCOL,
+    Scene,
+    async_scene,
+    reference_camera,
+    reference_scene,
+    scene_from_segments,
+)
 from ._stream import (
     KIND_CLUTTER,
     KIND_HOT,
@@ -20,7 +27,7 @@ from ._stream import (
 )
 from ._trajectories import constant_velocity_trajectory, random_line_map, random_trajectory
 
-__all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene",
+__all__ = ["REFERENCE_PROTOCOL", "Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene",
            "planar_scene", "planar_segments",
            "event_stream", "event_windows", "EventStream", "random_occlusions", "random_hot_pixels",
            "KIND_LINE", "KIND_CLUTTER", "KIND_HOT",

@@ -34,9 +34,15 @@ from ..geometry import Pose, Velocity, rot_zyx, so3_exp
 from ..lines import Lines3D
 from ..observations import Observations
 
-__all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene"]
+__all__ = ["Scene", "reference_camera", "reference_scene", "scene_from_segments", "async_scene",
+           "REFERENCE_PROTOCOL"]
 
 Array = NDArray[np.float64]
+
+#: The reference's test setting (keywords of :func:`reference_scene`): 20 lines, 20 windows, 15 events per
+#: line and window over 0.1 s, 1 px pixel noise, 1 ms window-time noise.
+REFERENCE_PROTOCOL: dict[str, float] = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
+                                            time_noise=1e-3)
 
 
 @dataclass(frozen=True)
