@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from .simulate import REFERENCE_PROTOCOL
+
 __all__ = ["main", "build_parser", "run_demo", "positive_int", "nonnegative_int", "positive_float",
            "nonnegative_float", "writable_dir", "check_writable_dir", "UserError"]
 
@@ -118,7 +120,7 @@ def _vec(x: np.ndarray, prec: int = 5) -> str:
 
 
 #: The scene of the demo's second part: the reference protocol's noise (1 px, 1 ms) and size.
-NOISY = dict(n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3)
+NOISY = dict(REFERENCE_PROTOCOL)
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -249,6 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     real_sub = real.add_subparsers(dest="realdata_command", required=True)
     _register("eventgeom.realdata.wallmap", real_sub, "map")
     _register("eventgeom.realdata.render", real_sub, "render")
+    _register("eventgeom.realdata.datasets", sub, "data")
     return parser
 
 

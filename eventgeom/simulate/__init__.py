@@ -3,7 +3,11 @@
 * :mod:`._reference` — the reference generator, faithfully (:func:`reference_scene`), an
   asynchronous per-event generator (:func:`async_scene`) and :func:`scene_from_segments`;
 * :mod:`._planar` — planar line maps (a wall, a poster) in a world frame of their own
-  (:func:`planar_scene`).
+  (:func:`planar_scene`);
+* :mod:`._stream` — raw events of a :class:`~eventgeom.LineMap` seen along a trajectory, with
+  ground-truth labels (:func:`event_stream`, :func:`event_windows`);
+* :mod:`._trajectories` — seeded maps and trajectories for them (:func:`random_line_map`,
+  :func:`random_trajectory`, :func:`constant_velocity_trajectory`).
 """
 
 from ._planar import planar_scene, planar_segments

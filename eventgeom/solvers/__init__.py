@@ -3,7 +3,8 @@
 ==========================  ============================  ============  ===========================================
 solver                      unknowns                      solutions     true minimal data (see each module)
 ==========================  ============================  ============  ===========================================
-``abs_lin``                 R, t (one instant)            2 (ranked)    6 lines, 2 events each, one window
+``abs_lin``                 R, t (one instant)            2-4 (ranked)  6 lines, 2 events each, one window
+                                                                        (4 coplanar lines: planar method)
 ``abs_pol``                 R (Cayley, global), then t    <= 27 roots   3 lines when all roots are kept (several
                                                                         exact poses), else more; 180 deg guarded
 ``abs_pol_minimal``         R, t from exactly 3 slices    <= 8 roots    exactly 3 lines (for RANSAC)
@@ -12,11 +13,13 @@ solver                      unknowns                      solutions     true min
 ==========================  ============================  ============  ===========================================
 
 Pose solvers treat all slices of ``obs`` as one instant (pass ``obs.window(k)``); velocity solvers
-take all windows and the pose at ``t0 = 0``. Below its minimum a solver raises
-:class:`~eventgeom.DegenerateError`. ``return_info=True`` adds a :class:`SolveInfo`.
+take all windows and the pose at ``t0`` (``obs.t0`` or ``t0=``). Below its minimum a solver raises
+:class:`~eventgeom.DegenerateError`. ``return_info=True`` adds a :class:`SolveInfo` with the
+``reliable`` verdict and its ``reasons``.
 """
 
 from ._common import SolveInfo, kernels_cached, pose_cost, rank_poses, refine_pose, translation_lsq
+from ._loader import KernelLoadError
 from .abs_lin import abs_lin
 from .abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch, stack_problems
 from .vel_lin import vel_lin
@@ -25,4 +28,4 @@ from .vel_opt import vel_opt
 __all__ = ["abs_lin", "abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult",
            "stack_problems",
            "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose", "translation_lsq",
-           "kernels_cached"]
+           "kernels_cached", "KernelLoadError"]
