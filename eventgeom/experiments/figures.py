@@ -243,7 +243,7 @@ def degeneracy_figure(frames: Mapping[str, Any], methods: Sequence[str] = ("abs_
     axes = fig.subplots(3, len(names), squeeze=False)
     for j, name in enumerate(names):
         df = frames[name]
-        planar = name.endswith("planar")
+        planar = name == "degeneracy-planar"
         vals = np.sort(df["value"].unique())
         pos_vals = vals[vals > 0]
         zero_at = pos_vals.min() / 3 if pos_vals.size else 1e-4
