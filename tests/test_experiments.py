@@ -227,8 +227,25 @@ def test_degeneracy_figure_and_sweep() -> None:
     exact = df[(df["value"] == 0.0) & (df["method"] == "abs_lin_raw")]
     generic = df[(df["value"] == 1.0) & (df["method"] == "abs_lin_raw")]
     assert ((exact["status"] != "ok") | (exact["condition"] > 1e3 * generic["condition"].max())).all()
+    assert set(df.loc[df["status"] == "ok", "reliable"].dropna().unique()) <= {0.0, 1.0}
+    assert df.loc[(df["method"] == "plucker_dlt") & (df["status"] == "ok"), "reliable"].isna().all()  # no verdict
     fig = figures.degeneracy_figure({sw.name: df})
-    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    assert isinstance(fig, Figure) and len(fig.axes) == 3  # error, condition, fraction reliable
+
+
+def test_planar_degeneracy_study_and_reliability_summary() -> None:
+    """The planar study runs (view angles on a linear axis); the summary scores the verdict per method."""
+    sw = sweeps.Sweep("degeneracy-planar", "view_angle_deg", (0.0, 60.0), "view angle", base=dict(TINY),
+                      scene="planar", methods=("abs_lin", "abs_pol"))
+    df = sweeps.run_sweep(sw, 3, backend="serial", progress=False)
+    ok = df[df["status"] == "ok"]
+    assert len(ok) == 2 * 3 * 2 and ok["rot_deg"].max() < 10
+    rel = degeneracy.reliability_summary({sw.name: df})
+    assert set(rel.index) == {"abs_lin", "abs_pol"} and (rel["results"] == 6).all()
+    assert ((rel[["reliable", "wrong_but_reliable", "good_but_unreliable"]] >= 0)
+            & (rel[["reliable", "wrong_but_reliable", "good_but_unreliable"]] <= 1)).all().all()
+    fig = figures.degeneracy_figure({sw.name: df})
+    assert fig.axes[0].get_xscale() == "linear"
 
 
 # ------------------------------------------------------------------ degeneracy scenes
