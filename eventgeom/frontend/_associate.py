@@ -1,0 +1,264 @@
+"""Event-to-segment association at each event's own time (constant-velocity prediction).
+
+Segments are projected (ideal pinhole pixels, i.e. undistorted) at ``K`` uniform time knots over
+the window and interpolated linearly in between (``K`` doubled until the interpolation is within
+``max_interp_px`` of the exact projection); each event goes to the nearest projected *segment*
+(distance to the finite segment) within that segment's gate, unless a second gated segment is
+almost as close (``d1 > ambiguity_ratio * d2``). Entry point :func:`associate` -> :class:`Association`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._checks import as_array
+from ..camera import PinholeCamera
+from ..geometry import Pose, Velocity, so3_exp
+from ..io import EventArray
+from ..linemap import LineMap
+from . import _kernels
+from ._bearings import check_events, pixel_table
+
+__all__ = ["Association", "associate", "project_segments", "STATUS_ASSIGNED", "STATUS_CLUTTER",
+           "STATUS_AMBIGUOUS"]
+
+Array = NDArray[np.float64]
+STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = (_kernels.STATUS_ASSIGNED, _kernels.STATUS_CLUTTER,
+                                                     _kernels.STATUS_AMBIGUOUS)
+MAX_KNOTS = 129
+
+
+@dataclass(frozen=True, eq=False)
+class Association:
+    """Per-event association of one window (``N`` events, ``L`` map segments).
+
+    Attributes
+    ----------
+    label : ndarray of int64, shape (N,)
+        Row of the segment in the map (``LineMap`` row index, not its id), ``-1`` for clutter and
+        ambiguous events.
+    distance : ndarray, shape (N,)
+        Distance (undistorted pixels) to the nearest gated segment, ``inf`` when none.
+    status : ndarray of int8, shape (N,)
+        ``STATUS_ASSIGNED`` (0), ``STATUS_CLUTTER`` (1: no segment within its gate) or
+        ``STATUS_AMBIGUOUS`` (2: the ratio test failed).
+    counts : dict str -> int
+        ``events``, ``assigned``, ``clutter``, ``ambiguous``, ``visible_segments`` (segments whose
+        projection meets the image at some knot), ``knots``.
+    t0 : float
+        Reference time (absolute s) of the predicted pose and velocity.
+    gate : ndarray, shape (K - 1, L)
+        Gate (px) of each segment in each knot interval.
+    reasons : tuple of str
+        Why the window should not be trusted (empty when nothing is suspicious), e.g. no segment
+        projecting into the image (a wrong pose, or map and pose in different units).
+    """
+
+    label: NDArray[np.int64]
+    distance: Array
+    status: NDArray[np.int8]
+    counts: dict[str, int]
+    t0: float
+    gate: Array
+    reasons: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.label.shape[0])
+
+
+def project_segments(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Velocity, t0: float,
+                     times: Array, near: float) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Undistorted pixel endpoints of every segment at ``times`` (K,) under the constant-velocity model.
+
+    Endpoints behind ``near`` (depth, map unit) are moved along their segment to depth ``near``.
+
+    Returns
+    -------
+    A, B : ndarray, shape (K, L, 2)
+        Pixels of the (clipped) endpoints ``P``, ``Q``.
+    valid : ndarray of bool, shape (K, L)
+        Some part of the segment lies in front of ``near``.
+    """
+    R, t = pose.at_times(times, velocity, t0)
+    P, Q = line_map.endpoints
+    Xp = np.einsum("kij,lj->kli", R, P) + t[:, None, :]
+    Xq = np.einsum("kij,lj->kli", R, Q) + t[:, None, :]
+    zp, zq = Xp[..., 2], Xq[..., 2]
+    valid = (zp >= near) | (zq >= near)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = ((near - zp) / (zq - zp))[..., None]  # where z = near along P -> Q (one end behind)
+        cut = s * (Xq - Xp) + Xp
+    Xp, Xq = (np.where(((zp < near) & valid)[..., None], cut, Xp),
+              np.where(((zq < near) & valid)[..., None], cut, Xq))
+
+    def pix(X: Array) -> Array:
+        z = np.where(X[..., 2] > 0, X[..., 2], np.inf)
+        x, y = X[..., 0] / z, X[..., 1] / z
+        K = camera.K
+        return np.stack([K[0, 0] * x + K[0, 1] * y + K[0, 2], K[1, 1] * y + K[1, 2]], axis=-1)
+
+    A, B = pix(Xp), pix(Xq)
+    bad = ~valid | ~np.all(np.isfinite(A), axis=-1) | ~np.all(np.isfinite(B), axis=-1)
+    A[bad] = 0.0
+    B[bad] = 0.0
+    return A, B, ~bad
+
+
+def _visible(A: Array, B: Array, valid: NDArray[np.bool_], camera: PinholeCamera, margin: float) -> NDArray[np.bool_]:
+    lo = np.minimum(A, B)
+    hi = np.maximum(A, B)
+    W, H = camera.width, camera.height
+    return valid & (hi[..., 0] >= -margin) & (lo[..., 0] <= W + margin) & (hi[..., 1] >= -margin) & \
+        (lo[..., 1] <= H + margin)
+
+
+def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Velocity, t0: float, tk: Array,
+           near: float, A: Array, B: Array, cov: Array | None, gate_px: float, k_sigma: float) -> Array:
+    """Per-interval gates (K-1, L): ``sqrt(gate_px^2 + (k_sigma * std)^2)``, ``std`` the larger
+    propagated endpoint std (px) at the interval's two knots (first order, finite differences)."""
+    K, L = A.shape[:2]
+    if cov is None:
+        return np.full((K - 1, L), float(gate_px))
+    n = cov.shape[0]
+    eps = 1e-6
+    J = np.empty((n, K, L, 4))
+    base = np.concatenate([A, B], axis=-1)
+    for j in range(n):
+        d = np.zeros(12)
+        d[j] = eps
+        p = Pose(so3_exp(d[:3]) @ pose.R, pose.t + d[3:6])
+        v = Velocity(velocity.omega + d[6:9], velocity.v + d[9:12])
+        Aj, Bj, _ = project_segments(line_map, camera, p, v, t0, tk, near)
+        J[j] = (np.concatenate([Aj, Bj], axis=-1) - base) / eps
+    Jf = J.reshape(n, -1)
+    var = np.einsum("ip,ij,jp->p", Jf, cov, Jf).reshape(K, L, 2, 2).sum(axis=-1)  # per endpoint: trace
+    std = np.sqrt(np.maximum(var.max(axis=-1), 0.0))
+    std = np.where(np.isfinite(std), std, 0.0)
+    s = np.maximum(std[:-1], std[1:])
+    return np.sqrt(gate_px ** 2 + (k_sigma * s) ** 2)
+
+
+def _check_cov(covariance: Any) -> Array | None:
+    if covariance is None:
+        return None
+    c = as_array(covariance, "covariance", (None, None))
+    if c.shape not in ((6, 6), (12, 12)):
+        raise ValueError(f"covariance must have shape (6, 6) (pose) or (12, 12) (pose and velocity), found {c.shape}")
+    if np.abs(c - c.T).max() > 1e-9 * max(np.abs(c).max(), 1e-300) or np.linalg.eigvalsh(0.5 * (c + c.T)).min() < \
+            -1e-9 * max(np.abs(c).max(), 1e-300):
+        raise ValueError("covariance must be symmetric positive semi-definite")
+    return 0.5 * (c + c.T)
+
+
+def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose,
+              velocity: Velocity | None = None, *, t0: float | None = None, covariance: Any = None,
+              gate_px: float = 2.5, k_sigma: float = 3.0, ambiguity_ratio: float = 0.5,
+              near: float = 1e-3, max_interp_px: float = 0.05, cell_px: float = 8.0) -> Association:
+    """Assign each event of one window to the nearest projected map segment.
+
+    Parameters
+    ----------
+    events : EventArray
+        Raw events (sensor pixels, absolute seconds, sorted), all inside ``camera``'s sensor.
+    camera : PinholeCamera
+        With width and height; distortion is removed through the per-pixel table.
+    line_map : LineMap
+        ``L`` world segments (the pose's unit).
+    pose : Pose
+        Predicted world-to-camera pose at ``t0``.
+    velocity : Velocity, optional
+        Predicted velocity about ``t0`` (constant-velocity model); default zero.
+    t0 : float, optional
+        Reference time (absolute s) of ``pose`` and ``velocity``; default the first event's time.
+    covariance : array-like, shape (6, 6) or (12, 12), optional
+        Of the prediction's ``(delta, t)`` (left rotation perturbation ``R = exp([delta]x) R_hat``,
+        radians; translation, map unit) or ``(delta, t, omega, v)``; widens each segment's gate to
+        ``sqrt(gate_px^2 + (k_sigma * std)^2)`` with ``std`` the propagated endpoint std (px).
+    gate_px : float
+        Gate (undistorted px) of an exact prediction: the event noise's reach.
+    k_sigma : float
+        Sigmas of the propagated prediction uncertainty added to the gate.
+    ambiguity_ratio : float in (0, 1]
+        An event is ambiguous when a second gated segment is at ``d2`` with ``d1 > ratio * d2``.
+    near : float
+        Depth (map unit) in front of which segments are seen.
+    max_interp_px : float
+        Tolerance (px) of the knot interpolation of the projected endpoints.
+    cell_px : float
+        Side (px) of the spatial grid's cells.
+
+    Returns
+    -------
+    Association
+
+    Raises
+    ------
+    ValueError
+        Unsorted or non-finite times, events outside the sensor, bad arguments (named).
+    """
+    if not isinstance(line_map, LineMap):
+        raise ValueError(f"line_map must be a LineMap, found {type(line_map).__name__}")
+    if not isinstance(pose, Pose):
+        raise ValueError(f"pose must be a Pose, found {type(pose).__name__}")
+    velocity = Velocity.zero() if velocity is None else velocity
+    if not isinstance(velocity, Velocity):
+        raise ValueError(f"velocity must be a Velocity or None, found {type(velocity).__name__}")
+    tab = pixel_table(camera)
+    check_events(events, camera)
+    for name, val, lo in (("gate_px", gate_px, 0.0), ("k_sigma", k_sigma, -1e-300), ("near", near, 0.0),
+                          ("max_interp_px", max_interp_px, 0.0), ("cell_px", cell_px, 0.0)):
+        if not (np.isfinite(val) and val > lo):
+            raise ValueError(f"{name} must be finite and > {max(lo, 0.0):g}, found {val!r}")
+    if not (0.0 <= ambiguity_ratio <= 1.0):
+        raise ValueError(f"ambiguity_ratio must be in [0, 1], found {ambiguity_ratio!r}")
+    cov = _check_cov(covariance)
+    N, L = len(events), len(line_map)
+    if t0 is None:
+        t0 = float(events.t[0]) if N else 0.0
+    t0 = float(t0)
+    if not np.isfinite(t0):
+        raise ValueError(f"t0 must be finite, found {t0!r}")
+    ta, tb = (float(events.t[0]), float(events.t[-1])) if N else (t0, t0)
+    tb = max(tb, ta + 1e-9)
+    K = 2
+    while True:
+        tk = np.linspace(ta, tb, K)
+        A, B, valid = project_segments(line_map, camera, pose, velocity, t0, tk, near)
+        vis = _visible(A, B, valid, camera, 4 * gate_px)
+        if K >= MAX_KNOTS:
+            break
+        tm = 0.5 * (tk[1:] + tk[:-1])
+        Am, Bm, vm = project_segments(line_map, camera, pose, velocity, t0, tm, near)
+        use = vis[1:] & vis[:-1] & vm
+        err = np.maximum(np.abs(Am - 0.5 * (A[1:] + A[:-1])).max(axis=-1),
+                         np.abs(Bm - 0.5 * (B[1:] + B[:-1])).max(axis=-1))
+        if not np.any(use) or err[use].max() <= max_interp_px:
+            break
+        K = 2 * K - 1
+    gate = _gates(line_map, camera, pose, velocity, t0, tk, near, A, B, cov, gate_px, k_sigma)
+    n_visible = int(np.count_nonzero(vis.any(axis=0)))
+    label = np.full(N, -1, np.int64)
+    dist = np.full(N, np.inf)
+    status = np.full(N, STATUS_CLUTTER, np.int8)
+    if N and n_visible:
+        x0, y0 = float(tab.u.min()), float(tab.v.min())
+        nx = int(np.ceil((tab.u.max() - x0) / cell_px)) + 1
+        ny = int(np.ceil((tab.v.max() - y0) / cell_px)) + 1
+        start, items = _kernels.build_grid(A, B, vis, gate, x0, y0, float(cell_px), nx, ny)
+        _kernels.assign(events.x, events.y, events.t, tab.u, tab.v, tab.width, ta, (K - 1) / (tb - ta), A, B, gate,
+                        start, items, x0, y0, float(cell_px), nx, ny, float(ambiguity_ratio), label, dist, status)
+    cnt = np.bincount(status, minlength=3)
+    counts = {"events": N, "assigned": int(cnt[0]), "clutter": int(cnt[1]), "ambiguous": int(cnt[2]),
+              "visible_segments": n_visible, "knots": K}
+    reasons = []
+    if L and n_visible == 0:
+        front = float(np.mean(valid))
+        reasons.append(f"no segment of the map projects into the image at the predicted pose ({front:.0%} of "
+                       f"segment-knots in front of the camera): a wrong pose, or map and pose in different units")
+    elif N and cnt[0] == 0:
+        reasons.append("no event lies within the gate of a projected segment")
+    return Association(label, dist, status, counts, t0, gate, tuple(reasons))

@@ -1,0 +1,133 @@
+"""Compiled inner loops of the front-end: a per-time-interval grid of projected segments and the
+event-to-segment assignment (nearest segment within its gate, ratio test).
+
+Segments are given by their undistorted pixel endpoints ``A, B`` (K, L, 2) at ``K`` uniform time
+knots; between knots endpoints are interpolated linearly. Cells of the grid list, per interval,
+the segments that may lie within their gate of a point in the cell.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..solvers._kernels import jit
+
+STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = 0, 1, 2
+
+
+@jit
+def _point_segment(px, py, ax, ay, bx, by):  # pragma: no cover - compiled
+    dx, dy = bx - ax, by - ay
+    wx, wy = px - ax, py - ay
+    ll = dx * dx + dy * dy
+    s = (wx * dx + wy * dy) / ll if ll > 0.0 else 0.0
+    if s < 0.0:
+        s = 0.0
+    elif s > 1.0:
+        s = 1.0
+    ex, ey = wx - s * dx, wy - s * dy
+    return np.sqrt(ex * ex + ey * ey)
+
+
+@jit
+def build_grid(A, B, valid, gate, x0, y0, cell, nx, ny):  # pragma: no cover - compiled
+    """CSR lists ``(start ((K-1) * nx * ny + 1,), items)`` of the segments near each cell of each interval."""
+    K, L = A.shape[0], A.shape[1]
+    nc = nx * ny
+    counts = np.zeros((K - 1, nc), np.int64)
+    half = 0.7072 * cell
+    start = np.zeros((K - 1) * nc + 1, np.int64)
+    items = np.empty(0, np.int32)
+    for p in range(2):
+        fill = np.zeros((K - 1) * nc, np.int64)
+        for k in range(K - 1):
+            for l in range(L):
+                if not (valid[k, l] and valid[k + 1, l]):
+                    continue
+                a0x, a0y, b0x, b0y = A[k, l, 0], A[k, l, 1], B[k, l, 0], B[k, l, 1]
+                a1x, a1y, b1x, b1y = A[k + 1, l, 0], A[k + 1, l, 1], B[k + 1, l, 0], B[k + 1, l, 1]
+                mot = max(np.hypot(a1x - a0x, a1y - a0y), np.hypot(b1x - b0x, b1y - b0y))
+                g = gate[k, l] + 0.5 * mot
+                reach = g + half
+                lox = min(min(a0x, b0x), min(a1x, b1x)) - g
+                hix = max(max(a0x, b0x), max(a1x, b1x)) + g
+                loy = min(min(a0y, b0y), min(a1y, b1y)) - g
+                hiy = max(max(a0y, b0y), max(a1y, b1y)) + g
+                if hix < x0 or hiy < y0 or lox > x0 + nx * cell or loy > y0 + ny * cell:
+                    continue
+                i0 = max(int(np.floor((max(lox, x0 - cell) - x0) / cell)), 0)
+                i1 = min(int(np.floor((min(hix, x0 + (nx + 1) * cell) - x0) / cell)), nx - 1)
+                j0 = max(int(np.floor((max(loy, y0 - cell) - y0) / cell)), 0)
+                j1 = min(int(np.floor((min(hiy, y0 + (ny + 1) * cell) - y0) / cell)), ny - 1)
+                for j in range(j0, j1 + 1):
+                    cy = y0 + (j + 0.5) * cell
+                    for i in range(i0, i1 + 1):
+                        cx = x0 + (i + 0.5) * cell
+                        if (_point_segment(cx, cy, a0x, a0y, b0x, b0y) > reach
+                                and _point_segment(cx, cy, a1x, a1y, b1x, b1y) > reach):
+                            continue
+                        c = k * nc + j * nx + i
+                        if p == 0:
+                            counts[k, j * nx + i] += 1
+                        else:
+                            items[start[c] + fill[c]] = l
+                            fill[c] += 1
+        if p == 0:
+            flat = counts.ravel()
+            for c in range(flat.shape[0]):
+                start[c + 1] = start[c] + flat[c]
+            items = np.empty(start[-1], np.int32)
+    return start, items
+
+
+@jit
+def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x0, y0, cell, nx, ny,
+           ratio, label, dist, status):  # pragma: no cover - compiled
+    """Nearest gated segment of every event (``label`` -1 when none or ambiguous), in place."""
+    K = A.shape[0]
+    nc = nx * ny
+    for e in range(t.shape[0]):
+        pix = y[e] * width + x[e]
+        u, v = tab_u[pix], tab_v[pix]
+        q = (t[e] - ta) * inv_dt
+        k = int(np.floor(q))
+        if k < 0:
+            k = 0
+        elif k > K - 2:
+            k = K - 2
+        f = q - k
+        if f < 0.0:
+            f = 0.0
+        elif f > 1.0:
+            f = 1.0
+        g = 1.0 - f
+        i = int(np.floor((u - x0) / cell))
+        j = int(np.floor((v - y0) / cell))
+        best, d1, d2 = -1, np.inf, np.inf
+        if 0 <= i < nx and 0 <= j < ny:
+            c = k * nc + j * nx + i
+            for r in range(start[c], start[c + 1]):
+                l = items[r]
+                ax = g * A[k, l, 0] + f * A[k + 1, l, 0]
+                ay = g * A[k, l, 1] + f * A[k + 1, l, 1]
+                bx = g * B[k, l, 0] + f * B[k + 1, l, 0]
+                by = g * B[k, l, 1] + f * B[k + 1, l, 1]
+                d = _point_segment(u, v, ax, ay, bx, by)
+                if d > gate[k, l]:
+                    continue
+                if d < d1:
+                    d2 = d1
+                    d1 = d
+                    best = l
+                elif d < d2:
+                    d2 = d
+        dist[e] = d1
+        if best < 0:
+            label[e] = -1
+            status[e] = STATUS_CLUTTER
+        elif d2 < np.inf and d1 > ratio * d2:
+            label[e] = -1
+            status[e] = STATUS_AMBIGUOUS
+        else:
+            label[e] = best
+            status[e] = STATUS_ASSIGNED
