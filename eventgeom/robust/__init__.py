@@ -10,5 +10,7 @@ The solvers never import this package.
 from ._estimator import Estimator
 from ._pose import PoseEstimator, estimate_pose
 from ._ransac import RansacOptions, RansacResult, ransac
+from ._velocity import VelocityEstimator, estimate_velocity
 
-__all__ = ["Estimator", "RansacOptions", "RansacResult", "ransac", "PoseEstimator", "estimate_pose"]
+__all__ = ["Estimator", "RansacOptions", "RansacResult", "ransac", "PoseEstimator", "estimate_pose",
+           "VelocityEstimator", "estimate_velocity"]
