@@ -46,7 +46,7 @@ class RansacOptions:
 
     threshold: float = 2.0
     confidence: float = 0.9999
-    max_iterations: int = 2000
+    max_iterations: int = 1000
     min_iterations: int = 32
     batch_size: int = 32
     lo_rounds: int = 3
