@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
                      description="Absolute pose and velocity of event cameras from 3D lines.")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_demo(sub)
-    _register("eventgeom.experiments.sweeps", sub, "sweep")
+    _register("eventgeom.experiments.sweep_cli", sub, "sweep")
     real = sub.add_parser("realdata", help="real recording: line map, event renderer")
     real_sub = real.add_subparsers(dest="realdata_command", required=True)
     _register("eventgeom.realdata.wallmap", real_sub, "map")

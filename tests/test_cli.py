@@ -84,12 +84,12 @@ def test_bad_arguments_exit_2_with_one_line(argv, capsys):
 
 
 def test_sweep_checks_out_before_running_any_trial(tmp_path, monkeypatch, capsys):
-    from eventgeom.experiments import sweeps
+    from eventgeom.experiments import sweep_cli
 
     def no_trials(*a, **k):
         raise AssertionError("a trial ran before --out was checked")
 
-    monkeypatch.setattr(sweeps, "run_sweep", no_trials)
+    monkeypatch.setattr(sweep_cli, "run_sweep", no_trials)
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     assert main(["sweep", "--name", "pixel-noise", "--out", str(blocker / "out")]) == 2

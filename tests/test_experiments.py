@@ -11,7 +11,8 @@ import pytest
 from matplotlib.figure import Figure
 
 from eventgeom import DegenerateError
-from eventgeom.experiments import baselines, degeneracy, figures, sweeps
+from eventgeom.experiments import baselines, degeneracy, figures, sweep_cli, sweeps
+from eventgeom.experiments import methods as experiment_methods
 from eventgeom.geometry import rot_zyx
 from eventgeom.metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
 from eventgeom.simulate import reference_scene
@@ -112,7 +113,7 @@ def test_run_trial_rows_and_errors() -> None:
 def test_failures_and_missing_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(sweeps.MissingSolver):
         sweeps.get_solver("no_such_solver")
-    fake = sweeps.Method("fake", "pose", "fake", sweeps._solver_method("no_such_solver"))
+    fake = sweeps.Method("fake", "pose", "fake", experiment_methods._solver_method("no_such_solver"))
     monkeypatch.setitem(sweeps.POSE_METHODS, "fake", fake)
     monkeypatch.setitem(sweeps.ALL_METHODS, "fake", fake)
     assert sweeps.available_methods(["fake", "abs_lin"]) == {"fake": False, "abs_lin": True}
@@ -177,7 +178,7 @@ def test_bad_backend_and_trials() -> None:
 def _cli(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser()
     sub = p.add_subparsers(dest="command")
-    sweeps.register_cli(sub)
+    sweep_cli.register_cli(sub)
     return p.parse_args(argv)
 
 
@@ -185,14 +186,14 @@ def test_cli_redraw_from_cache(tmp_path, monkeypatch: pytest.MonkeyPatch) -> Non
     import matplotlib
     matplotlib.use("Agg")
     args = _cli(["sweep", "--name", "lines", "--out", str(tmp_path), "--redraw"])
-    assert args.func is sweeps.main_sweep and args.backend == "joblib" and args.trials is None
-    assert sweeps.main_sweep(args) == 2           # nothing cached yet: a clear error, no run
+    assert args.func is sweep_cli.main_sweep and args.backend == "joblib" and args.trials is None
+    assert sweep_cli.main_sweep(args) == 2           # nothing cached yet: a clear error, no run
     # cache a tiny 'lines' table, then redraw only
     monkeypatch.setitem(sweeps.SWEEPS, "lines", sweeps.Sweep("lines", "n_lines", (6, 10), "number of lines",
                                                              base=TINY, methods=tuple(CHEAP)))
     sweeps.run_sweep("lines", 2, out=tmp_path, backend="serial", progress=False)
     monkeypatch.setattr(sweeps, "_run_chunk", lambda *a, **k: (_ for _ in ()).throw(AssertionError("rerun")))
-    assert sweeps.main_sweep(args) == 0
+    assert sweep_cli.main_sweep(args) == 0
     assert (tmp_path / "lines_paper.png").stat().st_size > 1000
     assert (tmp_path / "lines_baselines.png").exists()
 

@@ -116,7 +116,7 @@ def sweep_boxplots(df: Any, sweep: Any = None, group: str = "paper") -> Figure:
         estimated pose). ``baselines``: pose errors of ours beside PoseLib and the DLT.
         Numbers at the top of an axis are failure rates (% of trials) of the box below.
     """
-    from .sweeps import SWEEPS
+    from .studies import SWEEPS
     if group not in GROUPS:
         raise ValueError(f"group must be one of {sorted(GROUPS)}, found {group!r}")
     name = str(df["sweep"].iloc[0])
