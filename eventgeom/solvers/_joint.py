@@ -234,7 +234,10 @@ def refine_pose_velocity(lines: Lines3D, obs: Observations, pose: Pose, velocity
     vel_out = Velocity(x[6:9], x[9:12])
     if not return_info:
         return pose_out, vel_out
-    r, J = state(x)
+    xc = np.concatenate([np.zeros(3), x[3:]])  # the perturbation about the result itself
+    R0 = np.ascontiguousarray(pose_out.R)
+    cache.clear()
+    r, J = state(xc)
     r, J = r[:E], J[:E]
     wt = _robust_weights(r, loss, f_scale)
     info = _joint_info(lines, obs, pose_out, vel_out, t0, r, J, wt, P @ x[12:], sig_px, focal_f)
