@@ -11,8 +11,8 @@ camera (``X_c = R X_w + t``) under the constant-velocity model about ``t0``.
 
 from ._associate import STATUS_AMBIGUOUS, STATUS_ASSIGNED, STATUS_CLUTTER, Association, associate, project_segments
 from ._bearings import PixelTable, event_bearings, pixel_table
-from ._planes import FrontendReport, build_observations, process_window, robust_planes
+from ._planes import FrontendReport, build_observations, process_window
 
 __all__ = ["event_bearings", "pixel_table", "PixelTable", "associate", "Association", "project_segments",
            "STATUS_ASSIGNED", "STATUS_CLUTTER", "STATUS_AMBIGUOUS", "build_observations", "process_window",
-           "FrontendReport", "robust_planes"]
+           "FrontendReport"]

@@ -105,8 +105,13 @@ def event_bearings(events: EventArray, camera: PinholeCamera) -> Array:
     """
     tab = pixel_table(camera)
     check_events(events, camera)
-    idx = events.y.astype(np.int64) * tab.width + events.x
-    h = np.ones((len(events), 3))
+    return lookup_bearings(tab, events.x, events.y)
+
+
+def lookup_bearings(tab: PixelTable, x: NDArray[np.int32], y: NDArray[np.int32]) -> Array:
+    """Bearings (N, 3) of pixels ``(x, y)`` already checked to lie on the sensor."""
+    idx = y.astype(np.int64) * tab.width + x
+    h = np.ones((idx.shape[0], 3))
     h[:, 0] = tab.xn[idx]
     h[:, 1] = tab.yn[idx]
     return h

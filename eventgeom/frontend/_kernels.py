@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..solvers._kernels import jit
+from ..solvers._kernels import eigh3, jit
 
 STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = 0, 1, 2
 
@@ -86,11 +86,13 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
     """Nearest gated segment of every event (``label`` -1 when none or ambiguous), in place."""
     K = A.shape[0]
     nc = nx * ny
+    r2 = ratio * ratio
+    inv_cell = 1.0 / cell
     for e in range(t.shape[0]):
         pix = y[e] * width + x[e]
         u, v = tab_u[pix], tab_v[pix]
         q = (t[e] - ta) * inv_dt
-        k = int(np.floor(q))
+        k = int(q)
         if k < 0:
             k = 0
         elif k > K - 2:
@@ -101,8 +103,8 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
         elif f > 1.0:
             f = 1.0
         g = 1.0 - f
-        i = int(np.floor((u - x0) / cell))
-        j = int(np.floor((v - y0) / cell))
+        i = int((u - x0) * inv_cell)
+        j = int((v - y0) * inv_cell)
         best, d1, d2 = -1, np.inf, np.inf
         if 0 <= i < nx and 0 <= j < ny:
             c = k * nc + j * nx + i
@@ -110,10 +112,21 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
                 l = items[r]
                 ax = g * A[k, l, 0] + f * A[k + 1, l, 0]
                 ay = g * A[k, l, 1] + f * A[k + 1, l, 1]
-                bx = g * B[k, l, 0] + f * B[k + 1, l, 0]
-                by = g * B[k, l, 1] + f * B[k + 1, l, 1]
-                d = _point_segment(u, v, ax, ay, bx, by)
-                if d > gate[k, l]:
+                dx = g * B[k, l, 0] + f * B[k + 1, l, 0] - ax
+                dy = g * B[k, l, 1] + f * B[k + 1, l, 1] - ay
+                wx, wy = u - ax, v - ay
+                ll = dx * dx + dy * dy
+                sp = wx * dx + wy * dy
+                if sp <= 0.0 or ll <= 0.0:
+                    d = wx * wx + wy * wy
+                elif sp >= ll:
+                    ex, ey = wx - dx, wy - dy
+                    d = ex * ex + ey * ey
+                else:
+                    cr = wx * dy - wy * dx
+                    d = cr * cr / ll
+                gl = gate[k, l]
+                if d > gl * gl:
                     continue
                 if d < d1:
                     d2 = d1
@@ -121,13 +134,115 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
                     best = l
                 elif d < d2:
                     d2 = d
-        dist[e] = d1
+        dist[e] = np.sqrt(d1)
         if best < 0:
             label[e] = -1
             status[e] = STATUS_CLUTTER
-        elif d2 < np.inf and d1 > ratio * d2:
+        elif d2 < np.inf and d1 > r2 * d2:
             label[e] = -1
             status[e] = STATUS_AMBIGUOUS
         else:
             label[e] = best
             status[e] = STATUS_ASSIGNED
+
+
+@jit
+def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma: no cover - compiled
+    """Robust event planes of slices whose events are contiguous (``start`` (S+1,)).
+
+    Per slice: Tukey IRLS on the unit bearings (scale ``1.4826 MAD``, floored at ``min_sigma``),
+    inliers ``|r| <= inlier_k sigma``, then the total-least-squares normal of the inliers, their
+    residual std ``sigma`` (``h . n``, ``k - 2`` dof), the in-plane inverse scatter ``C_s`` of
+    ``H = sum h h'``, mean time and the eigenvalues of their 2D scatter. Returns
+    ``(n, sigma, C, tmean, l1, l2, n_inliers, inlier)``.
+    """
+    S = start.shape[0] - 1
+    E = h.shape[0]
+    n_out = np.zeros((S, 3))
+    sig = np.zeros(S)
+    C = np.zeros((S, 3, 3))
+    tm = np.zeros(S)
+    l1 = np.zeros(S)
+    l2 = np.zeros(S)
+    cnt = np.zeros(S, np.int64)
+    inl = np.zeros(E, np.bool_)
+    for s in range(S):
+        a, b = start[s], start[s + 1]
+        k = b - a
+        if k < 3:
+            continue
+        hn = np.empty((k, 3))
+        for e in range(k):
+            q = h[a + e]
+            nr = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+            hn[e, 0], hn[e, 1], hn[e, 2] = q[0] / nr, q[1] / nr, q[2] / nr
+        w = np.ones(k)
+        r = np.zeros(k)
+        nv = np.zeros(3)
+        sigma = 0.0
+        for _ in range(iterations + 1):
+            M = np.zeros((3, 3))
+            for e in range(k):
+                for i in range(3):
+                    for j in range(3):
+                        M[i, j] += w[e] * hn[e, i] * hn[e, j]
+            _, V = eigh3(M)
+            nv = V[:, 0].copy()
+            for e in range(k):
+                r[e] = abs(hn[e, 0] * nv[0] + hn[e, 1] * nv[1] + hn[e, 2] * nv[2])
+            sigma = max(1.4826 * np.median(r), min_sigma)
+            for e in range(k):
+                u = r[e] / (tukey_c * sigma)
+                w[e] = (1.0 - u * u) ** 2 if u < 1.0 else 0.0
+        M = np.zeros((3, 3))
+        H = np.zeros((3, 3))
+        m = 0
+        tsum = 0.0
+        mx, my = 0.0, 0.0
+        for e in range(k):
+            if r[e] <= inlier_k * sigma:
+                inl[a + e] = True
+                m += 1
+                tsum += t[a + e]
+                mx += h[a + e, 0]
+                my += h[a + e, 1]
+                for i in range(3):
+                    for j in range(3):
+                        M[i, j] += hn[e, i] * hn[e, j]
+                        H[i, j] += h[a + e, i] * h[a + e, j]
+        cnt[s] = m
+        if m < 3:
+            continue
+        _, V = eigh3(M)
+        nv = V[:, 0].copy()
+        mx /= m
+        my /= m
+        rr, cxx, cxy, cyy = 0.0, 0.0, 0.0, 0.0
+        for e in range(k):
+            if inl[a + e]:
+                q = h[a + e]
+                d = q[0] * nv[0] + q[1] * nv[1] + q[2] * nv[2]
+                rr += d * d
+                dx, dy = q[0] - mx, q[1] - my
+                cxx += dx * dx
+                cxy += dx * dy
+                cyy += dy * dy
+        lam, U = eigh3(H)
+        for i in range(3):
+            for j in range(3):
+                C[s, i, j] = U[i, 1] * U[j, 1] / max(lam[1], 1e-300) + U[i, 2] * U[j, 2] / max(lam[2], 1e-300)
+        # keep C in the plane of nv (the eigenvectors of H and M differ by the bearings' norms)
+        P = np.eye(3)
+        for i in range(3):
+            for j in range(3):
+                P[i, j] -= nv[i] * nv[j]
+        C[s] = P @ C[s] @ P
+        n_out[s] = nv
+        sig[s] = np.sqrt(rr / max(m - 2, 1))
+        tm[s] = tsum / m
+        tr = (cxx + cyy) / m
+        det = (cxx * cyy - cxy * cxy) / (m * m)
+        disc = np.sqrt(max(tr * tr / 4.0 - det, 0.0))
+        l1[s] = tr / 2.0 + disc
+        l2[s] = max(tr / 2.0 - disc, 0.0)
+    return n_out, sig, C, tm, l1, l2, cnt, inl

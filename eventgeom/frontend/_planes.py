@@ -15,18 +15,19 @@ from numpy.typing import NDArray
 
 from ..camera import PinholeCamera
 from ..errors import DegenerateError
-from ..eventplanes import fit_normals_svd
 from ..geometry import Pose, Velocity
 from ..io import EventArray
 from ..linemap import LineMap
 from ..observations import Observations
+from . import _kernels
 from ._associate import Association, associate
-from ._bearings import event_bearings
+from ._bearings import lookup_bearings, pixel_table
 
-__all__ = ["FrontendReport", "build_observations", "process_window", "robust_planes"]
+__all__ = ["FrontendReport", "build_observations", "process_window"]
 
 Array = NDArray[np.float64]
-TUKEY_C = 4.685
+TUKEY_C = 4.685  #: Tukey biweight constant (in robust sigmas)
+INLIER_K = 2.5  #: inliers of a slice: |residual| <= INLIER_K robust sigmas
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,64 +58,6 @@ class FrontendReport:
     slice_cov: Array
     ok: bool
     reasons: tuple[str, ...] = field(default=())
-
-
-def _seg_median(x: Array, seg: NDArray[np.int64], n: int) -> Array:
-    """Per-group median of ``x`` (groups ``seg`` in [0, n), each non-empty), vectorised (lower median)."""
-    order = np.lexsort((x, seg))
-    cnt = np.bincount(seg, minlength=n)
-    first = np.concatenate([[0], np.cumsum(cnt)[:-1]])
-    return x[order][first + (np.maximum(cnt, 1) - 1) // 2]
-
-
-def robust_planes(h: Array, es: NDArray[np.int64], n_slices: int, *, iterations: int = 4,
-                  min_sigma: float = 0.0) -> tuple[Array, NDArray[np.bool_], Array]:
-    """Outlier-resistant event-plane normals.
-
-    Tukey-biweight IRLS (``c = 4.685 sigma``, ``sigma = 1.4826 MAD`` of the residuals
-    ``h . n / |h|`` per slice, floored at ``min_sigma``), started from the plain fit; then inliers
-    ``|r| <= 2.5 sigma`` (within :data:`TUKEY_C` sigma weights) and total least squares on them.
-
-    Parameters
-    ----------
-    h : ndarray, shape (E, 3)
-        Bearings ``(x, y, 1)``.
-    es : ndarray of int64, shape (E,)
-        Slice of each event, every slice with >= 3 events.
-    n_slices : int
-
-    Returns
-    -------
-    n : ndarray, shape (S, 3)
-        Unit normals (camera frame of the bearings).
-    inlier : ndarray of bool, shape (E,)
-    sigma : ndarray, shape (S,)
-        Robust residual scale (normalised units).
-    """
-    hn = h / np.linalg.norm(h, axis=1, keepdims=True)
-    w = np.ones(h.shape[0])
-    n = np.zeros((n_slices, 3))
-    sigma = np.full(n_slices, np.inf)
-    for _ in range(iterations + 1):
-        M = np.zeros((n_slices, 9))
-        np.add.at(M, es, (w[:, None, None] * hn[:, :, None] * hn[:, None, :]).reshape(-1, 9))
-        n = np.linalg.eigh(M.reshape(n_slices, 3, 3))[1][:, :, 0]
-        r = np.einsum("ei,ei->e", hn, n[es])
-        sigma = np.maximum(1.4826 * _seg_median(np.abs(r), es, n_slices), min_sigma)
-        u = r / (TUKEY_C * np.maximum(sigma[es], 1e-300))
-        w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
-    inl = np.abs(r) <= 2.5 * sigma[es]
-    return n, inl, sigma
-
-
-def _in_plane_cov(h: Array, es: NDArray[np.int64], n: Array, n_slices: int) -> Array:
-    """``C_s = sum_{j=2,3} u_j u_j' / lambda_j`` of ``H_s = sum h h'`` (the in-plane inverse scatter)."""
-    M = np.zeros((n_slices, 9))
-    np.add.at(M, es, (h[:, :, None] * h[:, None, :]).reshape(-1, 9))
-    lam, U = np.linalg.eigh(M.reshape(n_slices, 3, 3))
-    C = np.einsum("sik,sk,sjk->sij", U[:, :, 1:], 1.0 / np.maximum(lam[:, 1:], 1e-300), U[:, :, 1:])
-    P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-    return P @ C @ P
 
 
 def build_observations(events: EventArray, camera: PinholeCamera, line_map: LineMap, assignment: Association, *,
@@ -179,59 +122,30 @@ def build_observations(events: EventArray, camera: PinholeCamera, line_map: Line
     else:
         tb, nb = np.zeros(sel.size, np.int64), 1
     key = lab * nb + tb
-    uk, es = np.unique(key, return_inverse=True)
-    S0 = uk.size
-    cnt = np.bincount(es, minlength=S0)
-    keep0 = cnt >= min_events
-    h_all = event_bearings(events.select(sel), camera) if sel.size else np.zeros((0, 3))
-    m0 = keep0[es]
-    remap = np.cumsum(keep0) - 1
-    es1, h1, sel1 = remap[es[m0]], h_all[m0], sel[m0]
-    S1 = int(keep0.sum())
+    order = np.argsort(key, kind="stable")  # events grouped by slice, in time order inside each
+    sel, key = sel[order], key[order]
+    uk, first, cnt = np.unique(key, return_index=True, return_counts=True)
+    start = np.append(first, key.size).astype(np.int64)
+    h = lookup_bearings(pixel_table(camera), events.x[sel], events.y[sel])
+    et = events.t[sel]
     f = 0.5 * (camera.fx + camera.fy)
-    inl = np.zeros(es1.size, bool)
-    if S1:
-        _, inl, _ = robust_planes(h1, es1, S1, min_sigma=min_sigma_px / f)
-    es2, h2, sel2 = es1[inl], h1[inl], sel1[inl]
-    cnt2 = np.bincount(es2, minlength=S1)
-    # shape of each slice's inliers (normalised coordinates -> px by f)
-    ok = cnt2 >= min_events
-    if S1:
-        c = np.maximum(cnt2, 1)[:, None]
-        mu = np.stack([np.bincount(es2, h2[:, k], S1) for k in range(2)], 1) / c
-        d = h2[:, :2] - mu[es2]
-        cxx, cxy, cyy = (np.bincount(es2, d[:, 0] * d[:, 0], S1), np.bincount(es2, d[:, 0] * d[:, 1], S1),
-                         np.bincount(es2, d[:, 1] * d[:, 1], S1))
-        tr, det = (cxx + cyy) / c[:, 0], (cxx * cyy - cxy * cxy) / c[:, 0] ** 2
-        disc = np.sqrt(np.maximum(tr * tr / 4 - det, 0))
-        l1, l2 = tr / 2 + disc, np.maximum(tr / 2 - disc, 1e-300)
-        shape_ok = (np.sqrt(12 * l1) * f >= min_length_px) & (np.sqrt(l1 / l2) >= min_elongation)
-    else:
-        shape_ok = np.zeros(0, bool)
-    good = ok & shape_ok
-    dropped_few = int(np.count_nonzero(~keep0)) + int(np.count_nonzero(~ok))
-    dropped_shape = int(np.count_nonzero(ok & ~shape_ok))
-    m2 = good[es2]
-    remap2 = np.cumsum(good) - 1
-    es3, h3, sel3 = remap2[es2[m2]], h2[m2], sel2[m2]
+    n, sigma, C, st, l1, l2, n_inl, inl = _kernels.fit_slices(h, et, start, 4, TUKEY_C, INLIER_K, min_sigma_px / f)
+    few = n_inl < min_events
+    shape_ok = (np.sqrt(12 * l1) * f >= min_length_px) & (np.sqrt(l1) >= min_elongation * np.sqrt(l2))
+    good = ~few & shape_ok
+    dropped_few, dropped_shape = int(np.count_nonzero(few)), int(np.count_nonzero(~few & ~shape_ok))
+    slice_of = np.repeat(np.arange(uk.size), cnt)
+    keep_ev = inl & good[slice_of]
+    remap = np.cumsum(good) - 1
     S = int(good.sum())
-    slice_key = uk[keep0][good]
-    slice_line = slice_key // nb
-    et = events.t[sel3]
-    if S:
-        n = fit_normals_svd(h3, es3, S)
-        st = np.bincount(es3, et, S) / np.bincount(es3, minlength=S)
-        r = np.einsum("ei,ei->e", h3, n[es3])
-        dof = np.maximum(np.bincount(es3, minlength=S) - 2, 1)
-        sigma = np.sqrt(np.bincount(es3, r * r, S) / dof)
-        cov = sigma[:, None, None] ** 2 * _in_plane_cov(h3, es3, n, S)
-    else:
-        n, st, sigma, cov = np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3, 3))
-    obs = Observations(slice_line, st, n if S else np.zeros((0, 3)), np.full(S, int(window), np.int64), es3, h3, et,
-                       t0=t0)
+    es = remap[slice_of[keep_ev]]
+    slice_line = uk[good] // nb
+    sigma, cov = sigma[good], sigma[good, None, None] ** 2 * C[good]
+    obs = Observations(slice_line, st[good], n[good] if S else np.zeros((0, 3)), np.full(S, int(window), np.int64),
+                       es, h[keep_ev], et[keep_ev], t0=t0)
     lines_used = np.unique(slice_line)
     counts = dict(assignment.counts)
-    counts.update(inliers=int(es3.size), outliers=int(sel.size - es3.size), slices=S, lines=int(lines_used.size),
+    counts.update(inliers=int(es.size), outliers=int(sel.size - es.size), slices=S, lines=int(lines_used.size),
                   dropped_few=dropped_few, dropped_shape=dropped_shape)
     reasons = list(assignment.reasons)
     if lines_used.size < 3:
