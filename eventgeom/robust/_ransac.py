@@ -35,7 +35,8 @@ class RansacOptions:
     max_iterations, min_iterations : int
         Bounds on the number of minimal samples drawn.
     batch_size : int
-        Samples solved per call of the (batched) minimal solver.
+        Samples solved per call of the (batched) minimal solver (the first call: at most
+        ``min_iterations``).
     lo_rounds : int
         Local-optimisation rounds (refine on the inliers, re-score) after each new best.
     min_inliers : int
@@ -47,7 +48,7 @@ class RansacOptions:
     threshold: float = 2.0
     confidence: float = 0.9999
     max_iterations: int = 1000
-    min_iterations: int = 32
+    min_iterations: int = 16
     batch_size: int = 32
     lo_rounds: int = 3
     min_inliers: int = 6
@@ -182,7 +183,9 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
                                    opt.min_iterations, opt.max_iterations)
     while out.iterations < limit:
-        want = min(opt.batch_size, limit - out.iterations)
+        # the first batch no larger than min_iterations: an easy problem stops after it
+        want = min(opt.batch_size if out.iterations else min(opt.batch_size, opt.min_iterations),
+                   limit - out.iterations)
         samples, skipped = estimator.draw_samples(gen, want)
         out.iterations += want
         out.models_skipped += skipped

@@ -1,0 +1,133 @@
+"""Robust pose beside PoseLib: success rate, median errors and time per call at 30/50/70 % wrong slices.
+
+Trials follow the reference protocol's first window (``reference_scene(rng, n_lines=20, n_samples=20,
+n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3).obs.window(0)``: 20 slices, 300 events);
+a fraction of the slices is given a random other line. On the same trials:
+:func:`eventgeom.robust.estimate_pose` (defaults) and PoseLib's ``estimate_absolute_pose_pnpl`` tuned
+(4 px, 100 iterations; :func:`eventgeom.experiments.baselines.poselib_pnpl`), and ours with PoseLib's
+sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``); beside them the oracle that knows
+the right slices (``abs_pol(refine=True)`` on them). Success: <= 1 deg and
+<= 2 % translation; a result not found counts as a failure. Time: median wall and process-CPU time
+per call (the machine is shared; CPU time is less sensitive to other jobs). Also the median cost per
+sample of the batched minimal solver (``abs_pol_minimal_batch``, 32 samples per call).
+
+Usage::
+
+    python benchmarks/robust.py [--trials 300] [--seed 0] [--fractions 0.3 0.5 0.7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; no thread contention on a shared box
+
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from eventgeom import Observations  # noqa: E402
+from eventgeom.experiments.baselines import poselib_available, poselib_pnpl  # noqa: E402
+from eventgeom.metrics import rotation_error_deg, translation_error_pct  # noqa: E402
+from eventgeom.robust import PoseEstimator, RansacOptions, estimate_pose  # noqa: E402
+from eventgeom.simulate import reference_scene  # noqa: E402
+from eventgeom.solvers import abs_pol, abs_pol_minimal_batch  # noqa: E402
+
+BUDGET_100 = RansacOptions(max_iterations=100)
+
+
+def corrupt(rng: np.random.Generator, obs: Observations, n_lines: int, frac: float) -> tuple[Observations, NDArray]:
+    """``obs`` with a fraction ``frac`` of its slices given a random other line, and the right slices (S,)."""
+    bad = rng.choice(obs.n_slices, int(round(frac * obs.n_slices)), replace=False)
+    sl = obs.slice_line.copy()
+    sl[bad] = (sl[bad] + rng.integers(1, n_lines, bad.size)) % n_lines
+    good = np.ones(obs.n_slices, bool)
+    good[bad] = False
+    return Observations(sl, obs.slice_time, obs.slice_normal, obs.slice_window, obs.event_slice,
+                        obs.event_bearing, obs.event_time, obs.t0), good
+
+
+def timed(fn, *args, **kw):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn(*args, **kw)
+    return out, time.perf_counter() - w, time.process_time() - c
+
+
+def solver_cost(rng: np.random.Generator, repeat: int = 30) -> tuple[float, float]:
+    """Median wall and CPU microseconds per sample of ``abs_pol_minimal_batch`` (32 samples a call)."""
+    sc = reference_scene(rng, n_lines=20, n_samples=2, n_events=15, max_time=0.1, pixel_noise=1.0)
+    obs = sc.obs.window(0)
+    est = PoseEstimator(sc.lines, obs, 3.0, 800.0)
+    s, _ = est.draw_samples(rng, 32)
+    abs_pol_minimal_batch(sc.lines, obs, s)
+    w, c = zip(*(timed(abs_pol_minimal_batch, sc.lines, obs, s)[1:] for _ in range(repeat)))
+    return 1e6 * float(np.median(w)) / len(s), 1e6 * float(np.median(c)) / len(s)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fractions", type=float, nargs="+", default=[0.3, 0.5, 0.7])
+    args = ap.parse_args()
+    have_pl = poselib_available()
+    rng = np.random.default_rng(args.seed)
+    scenes = [reference_scene(rng, n_lines=20, n_samples=20, n_events=15, max_time=0.1, pixel_noise=1.0,
+                              time_noise=1e-3) for _ in range(args.trials)]
+    # warm-up (numba kernels load)
+    estimate_pose(scenes[0].lines, scenes[0].obs.window(0), focal=800.0)
+    print(f"abs_pol_minimal_batch: {solver_cost(rng)[0]:.1f} us wall / {solver_cost(rng)[1]:.1f} us CPU per sample")
+    head = (f"{'wrong':>5} {'method':>8} {'success %':>9} {'found %':>7} {'>5deg found':>11} {'med deg':>8} "
+            f"{'med t %':>7} {'ms wall':>8} {'ms CPU':>7} {'samples':>7}")
+    print(head)
+    for frac in args.fractions:
+        crng = np.random.default_rng([args.seed, int(round(1000 * frac))])
+        rows: dict[str, list[tuple[float, float, float, float, bool, int]]] = {"oracle": [], "robust": [],
+                                                                                "rob-100": [], "poselib": []}
+        for sc in scenes:
+            obs, good = corrupt(crng, sc.obs.window(0), len(sc.lines), frac)
+            # the oracle: abs_pol (refined) on the right slices only
+            p, w, c = timed(lambda o: abs_pol(sc.lines, o, refine=True)[0], obs.select(good))
+            rows["oracle"].append((rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
+                                   w, c, True, 0))
+            res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=crng)
+            if res.found:
+                er, et = rotation_error_deg(sc.pose.R, res.model.R), translation_error_pct(sc.pose.t, res.model.t)
+            else:
+                er = et = np.inf
+            rows["robust"].append((er, et, w, c, res.found, res.iterations))
+            # the same with PoseLib's sample budget (at most 100 minimal samples)
+            res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=crng, options=BUDGET_100)
+            if res.found:
+                er, et = rotation_error_deg(sc.pose.R, res.model.R), translation_error_pct(sc.pose.t, res.model.t)
+            else:
+                er = et = np.inf
+            rows["rob-100"].append((er, et, w, c, res.found, res.iterations))
+            if have_pl:
+                (poses, info), w, c = timed(poselib_pnpl, sc.lines, obs, sc.camera, max_epipolar_error=4.0,
+                                            ransac={"max_iterations": 100}, seed=int(crng.integers(1 << 30)),
+                                            return_info=True)
+                p = poses[0]
+                rows["poselib"].append((rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
+                                        w, c, True, int(info.get("iterations", 0))))
+        med = {}
+        for name, r in rows.items():
+            if not r:
+                continue
+            a = np.array(r, dtype=float)
+            er, et, w, c, found, it = a.T
+            ok = (er <= 1.0) & (et <= 2.0)
+            fin = np.isfinite(er)
+            med[name] = (np.median(w), np.median(c))
+            bad = int(np.sum(found.astype(bool) & (er > 5)))
+            print(f"{frac:>5.0%} {name:>8} {100 * ok.mean():>9.1f} {100 * found.mean():>7.1f} "
+                  f"{bad:>11d} {np.median(er[fin]):>8.3f} {np.median(et[fin]):>7.3f} "
+                  f"{1e3 * np.median(w):>8.2f} {1e3 * np.median(c):>7.2f} {np.median(it):>7.0f}")
+        if "poselib" in med:
+            print(f"{'':>5} {'ratio':>8} robust / poselib time per call: {med['robust'][0] / med['poselib'][0]:.2f} "
+                  f"(wall), {med['robust'][1] / med['poselib'][1]:.2f} (CPU)")
+
+
+if __name__ == "__main__":
+    main()
