@@ -88,7 +88,7 @@ def main() -> None:
         for sc in scenes:
             obs, good = corrupt(crng, sc.obs.window(0), len(sc.lines), frac)
             # the oracle: abs_pol (refined) on the right slices only
-            p, w, c = timed(lambda o: abs_pol(sc.lines, o, refine=True)[0], obs.select(good))
+            (p, *_), w, c = timed(abs_pol, sc.lines, obs.select(good), refine=True)
             rows["oracle"].append((rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
                                    w, c, True, 0))
             res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=crng)
