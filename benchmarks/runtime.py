@@ -3,7 +3,7 @@
 Feeds the runtime figure (``results/runtime.csv``, ``results/runtime.png`` and, with
 ``--docs``, ``docs/figures/runtime.png``). The setting is the reference test setting (20 windows,
 1 px, 1 ms noise) with 15 events per line per window while the lines vary and 20 lines while the
-events vary. For context, the reference implementation under Octave on this machine, per call on
+events vary. For context, the reference's timings under Octave (``notes/sweeps.md``), per call on
 20 lines x 20 windows x 15 events: linear pose 37 ms, linear velocity 1.1 s, optimised velocity
 0.9 s; its polynomial pose solver 5-13 ms.
 
@@ -11,8 +11,8 @@ Usage::
 
     python benchmarks/runtime.py [--repeats 9] [--out results] [--docs]
 
-``EVENTGEOM_FAST=1`` uses 3 repeats and fewer settings. Timings are wall time on a shared machine:
-read them as orders of magnitude.
+``EVENTGEOM_FAST=1`` uses 3 repeats and fewer settings. Timings are wall time on the machine that runs
+it: read them as orders of magnitude.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@ Run: ``python benchmarks/solvers.py [--trials N]``. Prints two tables:
 
 1. speed: median time per call (µs) on the demo setting (6 lines, 10 windows, 2 events, noise
    free) and the reference test setting (20 lines, 20 windows, 15 events per line per window,
-   1 px, 1 ms, max_time 0.1 s: 6,000 events), with the issue's targets and the reference's Octave
-   timings on this machine for scale;
+   1 px, 1 ms, max_time 0.1 s: 6,000 events) on the machine that runs it, with the targets and the
+   reference's timings under Octave for scale;
 2. accuracy on the reference protocol: medians over ``--trials`` scenes, beside the reference's
    measured medians (and the least-squares floor, computed on the same trials).
 """
@@ -59,7 +59,7 @@ def speed_table(seed: int = 0) -> None:
     print(f"{'setting':<16} {'solver':<22} {'median (us)':>12}   target / reference")
     for label, name, us, target in rows:
         print(f"{label:<16} {name:<22} {us:>12.0f}   {target}")
-    print("(reference under Octave on this machine, reference setting: linear pose 37 ms, "
+    print("(the reference's timings under Octave, reference setting: linear pose 37 ms, "
           "linear velocity 1.1 s, optimised velocity 0.9 s per call)")
 
 

@@ -11,10 +11,8 @@ For slice ``s`` of line ``l`` (``d, m`` world Plücker) and its event bearings `
   collinearity ``h . Q m_c0 + tau v . ((Q R0 d) x h) = 0`` with ``Q = exp([omega]x tau)`` and
   ``m_c0 = R0 m + [t_0]x R0 d`` (linear in ``v`` for a given ``omega``).
 
-The velocity functions take ``t0`` (absolute seconds; ``None``: ``obs.t0``) and form
-``tau = t - t0`` once, in float64, before any product.
-
-``derivations/constraints.py`` derives each of these symbolically; a test compares them.
+The velocity functions take ``t0`` (absolute seconds; ``None``: ``obs.t0``) and form ``tau = t - t0`` once,
+in float64, before any product. ``derivations/constraints.py`` derives each symbolically; a test compares them.
 """
 
 from __future__ import annotations

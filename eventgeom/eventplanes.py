@@ -1,25 +1,18 @@
 """Event-plane normals from event bearings.
 
 The events of one line in one short window lie (up to noise) on the image line ``m_c``; the
-plane through the camera centre and that image line has normal ``n ~ m_c``. Two fits:
+plane through the camera centre and that image line has unit normal ``n ~ m_c`` (camera frame).
+:func:`fit_normals` (bearings (E, 3), event -> slice (E,), number of slices) returns (S, 3) and
+dispatches to one of two fits:
 
-``"svd"`` (default)
-    Total least squares: the right singular vector of the stacked bearings ``[h_1; ...; h_k]``
-    with the smallest singular value (the eigenvector of ``sum h h'`` with the smallest
-    eigenvalue, computed for all slices at once with a batched ``eigh``). Exact for noise-free
-    data and defined for every line orientation.
-
-``"reference"``
+``"svd"`` (default, :func:`fit_normals_svd`)
+    Total least squares: the eigenvector of ``sum h h'`` with the smallest eigenvalue, for all
+    slices at once (batched ``eigh``). Exact for noise-free data, defined for every orientation.
+``"reference"`` (:func:`fit_normals_reference`)
     The reference implementation's fit, ported faithfully: an ordinary least-squares line
-    ``y = a x + b`` (a degree-1 polynomial fit of ``y`` on ``x``) through the events, then the
-    normal of the plane through the camera centre and that line as the mean of the normalised
-    cross products of bearings on it. Since all those bearings lie on one fitted line the mean is
-    the plane normal ``(a, -1, b)`` (signs aligned), which is what we return. It inherits the
-    reference's failures: an exactly horizontal fitted line (``a == 0``) gives a NaN normal (the
-    reference evaluates points ``x = (y - b) / a``), and an exactly vertical one (all ``x``
-    equal) makes the fit singular; MATLAB's QR-based ``polyfit`` then returns a huge slope whose
-    line is the right one, ``x = c``, so we return ``(1, 0, -c)`` there (``numpy.polyfit``,
-    minimum-norm, would give a line 90 degrees off). OLS is biased for steep lines under noise.
+    ``y = a x + b`` through the events and the normal ``(a, -1, b)``; NaN for an exactly horizontal
+    fitted line, ``(1, 0, -c)`` for a vertical one ``x = c``; biased for steep lines under noise.
+    Why these edge cases and how they match the reference: ``notes/eventplanes.md``.
 """
 
 from __future__ import annotations

@@ -10,11 +10,9 @@ Conventions
       R(tau) = exp([omega]x tau) R0,     t(tau) = exp([omega]x tau) t_0 + v tau.
 
 * :class:`Pose` and :class:`Velocity` store read-only float64 copies of their arrays.
-
 * Cayley parameters ``s`` give ``R = ((1 - s's) I + 2[s]x + 2 s s') / (1 + s's)``; the
   unnormalised ``R~(s)`` is the numerator. Cayley cannot represent 180-degree rotations.
-
-All functions accept leading batch dimensions (``...``) where their docstring says so.
+* Functions accept leading batch dimensions (``...``) where their docstring says so.
 """
 
 from __future__ import annotations

@@ -3,10 +3,9 @@ plane) and their events, stored as a struct of arrays.
 
 Frames and times
 ----------------
-* Times are absolute seconds on the recording's clock (since power-on, an epoch, ...); ``t0``
-  (default 0) is the reference time of the constant-velocity model and of the pose given to the
-  velocity solvers, which work with ``tau = t - t0`` (:attr:`Observations.slice_tau`,
-  :attr:`Observations.event_tau`, formed once in float64).
+* Times are absolute seconds on the recording's clock; ``t0`` (default 0) is the reference time of the
+  constant-velocity model and of the pose given to the velocity solvers, which work with ``tau = t - t0``
+  (:attr:`Observations.slice_tau`, :attr:`Observations.event_tau`, formed once in float64).
 * ``slice_normal[s]`` is the unit normal of the event plane in the camera frame at
   ``slice_time[s]``; it is ``m_c`` of the line up to scale and sign.
 * ``event_bearing[e] = (x, y, 1)`` in normalised undistorted coordinates of the camera at

@@ -47,7 +47,7 @@ def _rad(R_true: np.ndarray, R_est: np.ndarray) -> float:
 
 # ------------------------------------------------------------------ noise-free statistics
 def test_noise_free_stability_abs_pol_and_minimal() -> None:
-    """The issue's statistics on 500 instances (the benchmark runs 10,000), 20 % within 1 degree of
+    """The stability statistics on 500 instances (the benchmark runs 10,000), 20 % within 1 degree of
     180 degrees. Targets: median log10 error <= -10 and < 0.1 % above 1e-6 rad; minimal solver
     finds the true pose in >= 99.9 %. With 500 instances "< 0.1 %" allows 0 failures in
     expectation; we allow at most 1 (0.2 %) for abs_pol and 1 for the minimal solver."""
@@ -247,7 +247,7 @@ def test_degenerate_and_bad_input() -> None:
 # ------------------------------------------------------------------ reference protocol (slow)
 @pytest.mark.slow
 def test_reference_protocol_accuracy() -> None:
-    """Under the reference protocol (window 0: 20 lines x 15 events, 1 px, 1 ms) the issue's
+    """Under the reference protocol (window 0: 20 lines x 15 events, 1 px, 1 ms) the accuracy
     targets are: without polish median <= 0.12 deg, 90th percentile <= 0.29 deg, translation
     median <= 0.65 %; with ``refine=True`` median <= 0.055 deg and <= 0.27 %.
 

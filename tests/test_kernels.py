@@ -359,7 +359,7 @@ def test_abs_lin_kernel_matches_py_func(normalize):
         o = _match_pair(Rs, Rs_p)
         # same algorithm, LAPACK through numba vs numpy: agreement to rounding amplified by the
         # conditioning of M (sv[0] / sv[16] <= 6e3 here): 1e-10 absolute on unit-scale R, relative on t
-        # (measured: bit identical on this machine)
+        # (measured: usually bit identical)
         assert np.abs(Rs - Rs_p[o]).max() <= 1e-10
         assert np.abs(ts - ts_p[o]).max() <= 1e-10 * np.abs(ts).max()
         assert np.all(np.abs(costs - costs_p[o]) <= 1e-8 * costs + 1e-24)

@@ -1,27 +1,18 @@
 """Baselines beside our solvers: PoseLib's line-based PnL and a Plücker DLT of our own.
 
-At one window the pose problem is a Perspective-n-Line (PnL) problem: each slice gives an image
-line (the event-plane normal ``n`` in normalised coordinates, ``n . h = 0`` for its events) of a
-known 3D line. Every baseline here takes the same ``(lines, obs)`` pair as our pose solvers
-(``obs`` one window, e.g. ``scene.obs.window(0)``) and returns a list of :class:`~eventgeom.Pose`
-(world to camera, ``X_c = R X_w + t``), best first by its own residual — never by ground truth.
+At one window the pose problem is a Perspective-n-Line (PnL) problem. Every baseline takes the same
+``(lines, obs)`` pair as our pose solvers (``obs`` one window, e.g. ``scene.obs.window(0)``) and returns a
+list of :class:`~eventgeom.Pose` (world to camera, ``X_c = R X_w + t``), best first by its own residual,
+never by ground truth.
 
-* :func:`poselib_pnpl` — ``poselib.estimate_absolute_pose_pnpl`` (LO-RANSAC over the P3L/P2P1L
-  minimal solvers, then bundle refinement of the line reprojection error) on 2D segments made
-  from each slice's events: the extreme events along the fitted event-plane line, moved onto that
-  line. Its inlier threshold for line-only problems is ``max_epipolar_error`` (pixels, the sum of
-  both endpoint distances), *not* ``max_reproj_error``; at 1 px noise a 1 px threshold keeps only
-  about 8 of 20 lines, so the default here is 4 px.
-* :func:`poselib_p3ll` — the minimal solver ``poselib.p3ll`` on three slices; its up to 8 real
-  candidates are ranked as our solvers rank theirs (:func:`eventgeom.solvers.rank_poses` with the
-  point-to-line cost of every event in ``obs`` only): candidates that put events behind the camera
-  last, then by cost.
-* :func:`plucker_dlt` — the classical linear PnL: with ``M = [R | [t]x R]`` (3x6), the image line
-  is ``n ~ M (m; d)``, so ``[n]x (L^T kron I3) vec(M) = 0`` gives three rows (rank two) per slice;
-  the null vector gives ``M`` up to scale, ``R`` is its left block projected onto SO(3) and ``t``
-  comes from ``[t]x = E R^T``. Lines are pre-normalised (centroid, unit scale) as Přibyl et al. do.
-  It needs 9 slices of distinct lines and ignores the orthogonality structure that ``abs_lin``
-  uses — the point of showing it.
+* :func:`poselib_pnpl` — ``poselib.estimate_absolute_pose_pnpl`` (LO-RANSAC over P3L/P2P1L, then bundle
+  refinement) on 2D segments made from each slice's events (:func:`event_segments`); inlier threshold
+  ``max_epipolar_error`` in pixels (default 4 px);
+* :func:`poselib_p3ll` — the minimal solver ``poselib.p3ll`` on three slices, its up to 8 candidates ranked
+  by :func:`eventgeom.solvers.rank_poses` on every event of ``obs``;
+* :func:`plucker_dlt` — the classical linear PnL on ``M = [R | [t]x R]`` (needs 9 slices of distinct lines).
+
+:func:`poselib_available` says whether PoseLib is installed. Details and rationale: ``notes/baselines.md``.
 """
 
 from __future__ import annotations

@@ -1,30 +1,18 @@
 """Scenes that approach a degenerate line configuration, for the degeneracy study.
 
-Three configurations make the absolute pose from lines ill-posed:
+:func:`degenerate_scene` (and :func:`degenerate_segments`, :func:`camera_segments_scene`) build scenes of
+one of :data:`KINDS`, at a distance ``eps`` from degeneracy (``eps = 0`` exactly degenerate, ``eps = 1``
+about as generic as the reference's scenes):
 
-``parallel``
-    All lines share one direction: the rotation about that direction is unobservable from the
-    orthogonality constraint and the translation along it from collinearity. Line ``i`` has
-    direction ``normalize(d0 + eps * g_i)``, ``g_i ~ N(0, I)`` (``eps`` is roughly an angle in
-    radians).
-``concurrent``
-    All lines pass through one point ``P``: every image line passes through the image of ``P``
-    and moving the camera along the ray through ``P`` (scaling ``R P + t``) leaves every event
-    plane unchanged — a one-parameter family of translations. Line ``i`` passes through
-    ``P + eps * g_i`` (metres; scene depth 5-10 m).
-``coplanar``
-    All lines lie in one plane through the camera centre: all image lines coincide at ``t0``
-    (one event plane for every line). Endpoints are offset from that plane by ``eps * g``
-    (metres).
+* ``parallel`` — all lines share one direction; line ``i`` has ``normalize(d0 + eps * g_i)``,
+  ``g_i ~ N(0, I)`` (``eps`` roughly an angle in radians);
+* ``concurrent`` — all lines pass through one point ``P``; line ``i`` through ``P + eps * g_i`` (metres;
+  scene depth 5-10 m);
+* ``coplanar`` — all lines in one plane through the camera centre; endpoints offset by ``eps * g`` (metres).
 
-``eps = 0`` is exactly degenerate; ``eps = 1`` is about as generic as the reference's scenes.
-The planar case (``degeneracy-planar``, :func:`eventgeom.simulate.planar_scene`) varies the view angle of
-a planar map from head-on to grazing. :func:`reliability_summary` scores the solvers' ``reliable`` verdict
-over the study.
-
-Everything else follows the reference protocol of :func:`eventgeom.simulate.reference_scene`
-(same camera, pose and velocity distributions, window times, events uniform on the segments,
-pixel and time noise), so the study isolates the geometry.
+Everything else follows :func:`eventgeom.simulate.reference_scene`, so the study isolates the geometry.
+The planar case uses :func:`eventgeom.simulate.planar_scene`. :func:`reliability_summary` scores the
+solvers' ``reliable`` verdict over the study. Why each kind is degenerate: ``notes/reliability.md``.
 """
 
 from __future__ import annotations

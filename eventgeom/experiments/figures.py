@@ -47,9 +47,9 @@ GROUPS: dict[str, dict[str, Sequence[str]]] = {
 _METRICS = {"rot_deg": "rotation error (deg)", "trans_pct": "translation error (%)",
             "omega_pct": "angular velocity error (%)", "v_pct": "linear velocity error (%)"}
 
-#: The reference implementation under Octave on this machine, ms per call, on the reference test
-#: setting (20 lines, 20 windows, 15 events per line per window); the polynomial pose solver takes
-#: 5-13 ms.
+#: The reference's timings under Octave, ms per call, on the reference test setting (20 lines,
+#: 20 windows, 15 events per line per window); the polynomial pose solver takes 5-13 ms
+#: (``notes/sweeps.md``).
 OCTAVE_MS: dict[str, float | tuple[float, float]] = {"abs_lin_ref": 37.0, "vel_lin": 1100.0, "vel_opt": 900.0,
                                                      "abs_pol_raw": (5.0, 13.0)}
 _OCTAVE_LABEL = {"abs_lin_ref": "linear pose", "vel_lin": "linear velocity", "vel_opt": "optimised velocity",
@@ -213,8 +213,8 @@ def runtime_figure(rt: Any, octave: Mapping[str, Any] | None = None) -> Figure:
         ax.set_ylabel("median CPU time per call (µs)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle("time per call on this machine (single-threaded CPU); marked: the reference under Octave "
-                 "at 20 lines x 20 windows x 15 events")
+    fig.suptitle("time per call (single-threaded CPU, the machine that ran it); marked: the reference under "
+                 "Octave at 20 lines x 20 windows x 15 events")
     return fig
 
 

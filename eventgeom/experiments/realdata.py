@@ -133,7 +133,7 @@ def fig_events_with_map(rec: EcdRecording, wmap: WallMap, events: Any = None, mi
 
 def fig_validation(rec: EcdRecording, wmap: WallMap, held_out_frames: Any = None,
                    validation: dict[str, Any] | None = None) -> Any:
-    """Histograms of the held-out frame errors and the real events' distances with the issue's
+    """Histograms of the held-out frame errors and the real events' distances with the validation
     targets, and each segment's event support."""
     import matplotlib.pyplot as plt
 

@@ -1,31 +1,18 @@
-"""Monte Carlo sweeps of the reference's simulation protocol, and the ``sweep`` sub-command.
+"""Monte Carlo sweeps of the reference's simulation protocol: the runner.
 
-Protocol (the reference's): :func:`eventgeom.simulate.reference_scene` with 20 lines, 20 windows,
-15 events per line per window, ``max_time`` 0.1 s, 1 px pixel noise and 1 ms time noise, one
-variable changed at a time (:data:`SWEEPS`). In every trial
+Protocol: :func:`eventgeom.simulate.reference_scene` (20 lines, 20 windows, 15 events per line per window,
+``max_time`` 0.1 s, 1 px, 1 ms), one variable changed at a time (:data:`SWEEPS`, defined in :mod:`.studies`;
+methods in :mod:`.methods`, the ``sweep`` sub-command in :mod:`.sweep_cli`). Pose methods get
+``scene.obs.window(0)``; velocity methods get every window and the true pose, and again (``vel_lin@est``,
+``vel_opt@est``) the pose estimated from window 0 (column ``pose_src``). Errors are the reference's metrics
+(:mod:`eventgeom.metrics`): rotation in degrees, translation and velocities in %.
 
-* pose methods (:data:`POSE_METHODS`) get the first window, ``scene.obs.window(0)``;
-* velocity methods (:data:`VELOCITY_METHODS`) get every window and the true pose
-  (``vel_lin``, ``vel_opt``, as in the reference) **and**, a second set, the pose estimated by
-  ``abs_pol`` from the first window (``vel_lin@est``, ``vel_opt@est``; ``abs_lin`` stands in if
-  ``abs_pol`` is not installed, and the ``pose_src`` column says which);
-* errors use the reference's metrics (:mod:`eventgeom.metrics`): rotation error in degrees
-  (largest angle between corresponding columns), translation error ``|t - t^|/|t|`` in %,
-  velocity errors ``|x - x^|/(|x| + |x^|)`` in %.
-
-Solvers are referenced by name through a small registry: a solver that is not importable is
-recorded with ``status="missing"`` (and a warning), never crashes the sweep; a solver that raises
-(e.g. :class:`~eventgeom.DegenerateError` below its minimum) is recorded with
-``status="fail:<ExceptionName>"`` and NaN errors.
-
-Reproducibility: trial ``i`` of setting ``j`` of sweep ``name`` draws everything from
-``np.random.default_rng(np.random.SeedSequence((seed, crc32(name)), spawn_key=(j, i)))``, so a
-trial's result does not depend on the backend (serial, joblib, Dask), the number of workers or
-the order in which trials run — only the ``time_us`` column does.
-
-Raw per-trial rows are cached in ``OUT/<name>/trials.csv`` (one row per trial and method) with a
-``meta.json`` describing the run; a later call with the same settings loads them instead of
-rerunning, and ``redraw=True`` only redraws the figures from the cache.
+Entry points: :func:`run_trial`, :func:`run_sweep` (rows cached in ``OUT/<name>/trials.csv`` with a
+``meta.json``; ``redraw=True`` only redraws), :func:`load_results`, :func:`summary`, :func:`measure_runtime`.
+A missing solver is recorded as ``status="missing"``, one that raises as ``status="fail:<ExceptionName>"``
+with NaN errors. Each trial draws from :func:`trial_rng` (a ``SeedSequence`` of the seed, the sweep's name,
+the setting and the trial), so results do not depend on the backend, the number of workers or the order
+(only ``time_us`` does). More: ``notes/sweeps.md``.
 """
 
 from __future__ import annotations

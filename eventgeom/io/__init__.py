@@ -6,8 +6,7 @@
 * :mod:`.recording` — :func:`load_ecd`: a whole sequence folder as an :class:`EcdRecording`.
 * :mod:`.tum` — TUM trajectories (camera-to-world): :func:`read_tum`, :func:`write_tum`,
   :func:`write_tum_poses` (from this package's world-to-camera :class:`~eventgeom.Pose`).
-* :mod:`.trajectory` — :class:`Trajectory`: interpolated ground truth, velocities, smoothing,
-  camera offset.
+* :mod:`.trajectory` — :class:`Trajectory`: interpolated ground truth, velocities, smoothing, camera offset.
 * :mod:`.formats` — the files cameras write: :func:`read_event_file` (AEDAT4, Prophesee EVT2/EVT3
   ``.raw`` and ``.dat`` through faery; DSEC-style HDF5 through h5py; ECD text), :func:`write_event_file`.
 

@@ -1,22 +1,18 @@
 """Synthetic scenes: the reference generator, faithfully, and an asynchronous per-event generator.
 
-Reference protocol (:func:`reference_scene`)
---------------------------------------------
-* Camera 640 x 480, ``fx = fy = 800``, ``cx = 320``, ``cy = 240``, no distortion.
-* Initial pose ``R0 = Rz Ry Rx`` with each angle ``U(-1, 1)`` rad; each component of ``t0`` is
-  ``2.5 U(0, 1)``; velocity ``v`` components ``U(-5, 5)`` m/s, ``omega`` components
-  ``U(-0.125, 0.125)`` rad/s.
-* ``2 L`` random pixels, rounded to integers as the reference does, back-projected at depths
-  ``U(5, 10)`` through the initial pose: the segment endpoints in the world.
-* Window times: ``0`` and ``n_samples - 1`` sorted ``U(0, max_time)``. In each window
-  ``n_events`` points uniform on each 3D segment, transformed by the pose at the window's time
-  (constant-velocity model), projected, Gaussian pixel noise (std ``pixel_noise`` pixels) added,
-  converted to bearings. The window's *stored* time gets Gaussian noise (std ``time_noise`` s);
-  every event of the window carries that stored time.
-* Event-plane normals fitted per slice by ``normal_fit`` (see :mod:`eventgeom.eventplanes`).
+Entry points: :func:`reference_scene` (the reference protocol), :func:`scene_from_segments` (given segments,
+pose and velocity) and :func:`async_scene` (per-event times) take the ``rng`` and return a :class:`Scene`;
+:func:`reference_camera` is the protocol's camera. Reference protocol:
 
-The random draws follow the reference's order of quantities, not MATLAB's generator, so scenes
-are statistically, not bitwise, identical to the reference's.
+* camera 640 x 480, ``fx = fy = 800``, ``cx = 320``, ``cy = 240``, no distortion; ``R0 = Rz Ry Rx``,
+  angles ``U(-1, 1)`` rad; ``t0`` entries ``2.5 U(0, 1)``; ``v`` ``U(-5, 5)`` m/s, ``omega`` ``U(-0.125, 0.125)`` rad/s;
+* ``2 L`` integer pixels back-projected at depths ``U(5, 10)`` through the initial pose: the endpoints;
+* window times ``0`` and ``n_samples - 1`` sorted ``U(0, max_time)``; per window ``n_events`` points uniform
+  on each segment, moved by the pose at that time, projected, with Gaussian pixel noise (``pixel_noise``
+  px); the window's stored time (carried by all its events) gets Gaussian noise (``time_noise`` s);
+* event-plane normals fitted per slice by ``normal_fit`` (:mod:`eventgeom.eventplanes`).
+
+Draws follow the reference's order, not MATLAB's generator: scenes are statistically, not bitwise, equal.
 """
 
 from __future__ import annotations

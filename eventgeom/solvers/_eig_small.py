@@ -1,30 +1,18 @@
 """Eigenvalues of small real non-symmetric matrices in compiled code, without LAPACK.
 
-:func:`eigvals_small` is LAPACK's ``dgeev`` path for eigenvalues only, transcribed into plain loops
-so that numba compiles it into the caller (no per-call overhead of the external ``dgeev``, no
-BLAS, no allocation inside the iteration):
+:func:`eigvals_small` (``A`` (n, n) float64 -> ``(w, ok)``: complex eigenvalues, success flag) is
+LAPACK's ``dgeev`` path for eigenvalues only, transcribed into plain loops so that numba compiles it into
+the caller (no external call, no BLAS, no allocation inside the iteration):
 
-0. a matrix with ``max |a_ij|`` outside ``[1e-100, 1e100]`` is first scaled to ``~1`` by a power of 2
-   (as ``dgeev`` does, against underflow / overflow);
-1. balancing (``dgebal`` with ``job = 'B'``): eigenvalues isolated by a row or column that is zero
-   off the diagonal are read off (exactly), the rest is scaled by powers of 2 -- exact, and
-   essential for the badly scaled action matrices of elimination templates;
-2. Householder reduction to upper Hessenberg form (``dgehd2``; the reflectors are not kept);
-3. Francis implicit double-shift QR on the active window only (``dlahqr`` with ``wantt = wantz =
-   false``): the Ahues-Tisseur deflation test on top of the standard ``|h(k,k-1)| <= eps (|h(k-1,
-   k-1)| + |h(k,k)|)``, a search for two consecutive small subdiagonals, exceptional shifts every
-   10 iterations without deflation, and ``dlanv2`` for the final 2x2 blocks (complex-conjugate
-   pairs exactly conjugate; real pairs split stably).
+0. scaling of a matrix with ``max |a_ij|`` outside ``[1e-100, 1e100]`` by a power of 2;
+1. balancing (``dgebal``, ``job = 'B'``): isolated eigenvalues read off, the rest scaled by powers of 2;
+2. Householder reduction to upper Hessenberg form (``dgehd2``; reflectors not kept);
+3. Francis implicit double-shift QR on the active window (``dlahqr``, ``wantt = wantz = false``) with
+   the Ahues-Tisseur deflation test, exceptional shifts and ``dlanv2`` for the final 2x2 blocks
+   (complex-conjugate pairs exactly conjugate).
 
-Meant for ``n`` up to a few dozen (the 8x8 and 27x27 action matrices of :mod:`._gen`). The
-arithmetic is LAPACK's (``O(n^3)``, ~1.6 sweeps per eigenvalue); the gain is the call overhead at
-small ``n`` and, at all ``n``, inner loops inlined into one compiled function: on this project's
-2-core machine ~3.8 us for an 8x8 and ~46 us for a 27x27 action matrix, against ~8.7 us and ~88 us
-for ``_kernels.eig_real(A, False, work)`` (both in a compiled loop).
-
-Implementation notes: ``math.hypot`` is several times slower than ``sqrt(a*a + b*b)`` here, so it
-is used only where squares would over- or underflow; the 3-row / 3-column reflector updates index
-with unsigned integers (no negative-index wrap-around code, so LLVM can vectorise them).
+Meant for ``n`` up to a few dozen (the 8x8 and 27x27 action matrices of :mod:`._gen`); the arithmetic is
+LAPACK's. Rationale, timings and implementation notes: ``notes/kernels.md``.
 """
 
 from __future__ import annotations

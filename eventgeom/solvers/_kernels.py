@@ -1,28 +1,18 @@
 """Compiled kernels (numba) of the pose solvers' inner loops: one implementation each.
 
-The solver modules and :mod:`._common` keep the checks, the errors and the documentation; the
-arithmetic over events, slices and candidates lives here, written as plain loops and compiled by
-numba (``cache=True``: compiled once per machine, then loaded from ``__pycache__``). Setting the
-environment variable ``NUMBA_DISABLE_JIT=1`` runs the same functions as Python (slow; for
-debugging), all but the LAPACK binding :func:`eig_real`; each compiled function's pure-Python
-original is its ``.py_func`` (``tests/test_kernels.py`` compares the two). Arguments are the raw
-arrays of the data model:
+The solver modules and :mod:`._common` keep the checks, the errors and the documentation; the arithmetic
+over events, slices and candidates lives here as plain loops compiled by :func:`jit` (numba, ``cache=True``).
+``NUMBA_DISABLE_JIT=1`` runs them as Python, all but the LAPACK binding :func:`eig_real`; each compiled
+function's Python original is its ``.py_func``. Arguments are the raw arrays of the data model:
 
 * ``D, Mo`` (L, 3): line directions and moments (:class:`~eventgeom.Lines3D` ``d``, ``m``);
-* ``sl`` (S,): slice -> line; ``n`` (S, 3): event-plane normals;
-* ``es`` (E,): event -> slice; ``h`` (E, 3): event bearings;
-* ``Rs`` (K, 3, 3), ``ts`` (K, 3): candidate poses (``X_c = R X_w + t``).
+* ``sl`` (S,): slice -> line; ``n`` (S, 3): event-plane normals; ``es`` (E,): event -> slice;
+  ``h`` (E, 3): event bearings; ``Rs`` (K, 3, 3), ``ts`` (K, 3): candidate poses (``X_c = R X_w + t``).
 
-Contents: small dense linear algebra (:func:`mm3`, :func:`mv3`, :func:`eigh3`, :func:`svals3`,
-:func:`lu_solve`, :func:`null_vector`, :func:`eig_real`); pose scoring (:func:`pose_scores`,
-:func:`translations`); the linear method (:func:`conditioning_frame`,
-:func:`abs_lin_solve`); the polynomial solvers' wrappers (:func:`pol_slice_arrays`,
-:func:`pol_candidates`); the refinements' residuals and Jacobians (:func:`pose_residuals_jacobian`,
-:func:`velocity_residuals_jacobian`). The eigenvalue-only QR algorithm is :mod:`eventgeom.solvers._eig_small`.
-
-Why compiled: on this project's 2-core machine a numpy call costs 1-3 microseconds whatever its
-size, and the linear pose method needs about 40 of them on a few dozen numbers; the loops below do
-the same work in a few microseconds (``benchmarks/solvers.py``).
+Contents: small dense linear algebra (:func:`mm3`, :func:`eigh3`, :func:`lu_solve`, :func:`eig_real`, ...),
+pose scoring (:func:`pose_scores`, :func:`translations`), the linear method (:func:`abs_lin_solve`), the
+polynomial solvers' wrappers (:func:`pol_candidates`), the refinements' residuals and Jacobians
+(:func:`pose_residuals_jacobian`, :func:`velocity_residuals_jacobian`). Why compiled: ``notes/kernels.md``.
 """
 
 from __future__ import annotations
@@ -118,8 +108,8 @@ def lu_solve(A, B):  # pragma: no cover - compiled
 
     Returns ``(X, ok)``; ``ok`` is False on an exactly zero pivot (singular ``A``). Inputs are not
     modified. Multipliers that are exactly zero are skipped, so the sparsity of an elimination
-    template is exploited for free: 2.8x (26 x 26) and 2x (88 x 88) faster than LAPACK's dgesv
-    through numba here, to the same accuracy.
+    template is exploited for free (faster than LAPACK's dgesv through numba, to the same accuracy;
+    measured in ``notes/kernels.md``).
     """
     n, m = A.shape[0], B.shape[1]
     U = A.copy()
@@ -201,7 +191,7 @@ def null_vector(A):  # pragma: no cover - compiled
 
 @jit
 def mm3(A, B):  # pragma: no cover - compiled
-    """``A @ B`` for 3x3 matrices, inline (numba's ``@`` calls BLAS: ~0.5 us each)."""
+    """``A @ B`` for 3x3 matrices, inline (numba's ``@`` calls BLAS, costly at this size)."""
     C = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -266,8 +256,8 @@ def eigh3(A):  # pragma: no cover - compiled
     like ``numpy.linalg.eigh`` (to rounding; an eigenvector's sign may differ). Scaled by the
     largest entry first (a power of two: exact; no overflow or underflow at any scale); an off-diagonal entry is zeroed
     once it cannot change its diagonal ones (``|a_pq| <= eps (|a_pp| + |a_qq|)``), so equal
-    eigenvalues converge too. Accurate to a few ulps of the largest eigenvalue and, without a
-    LAPACK call, ~10x faster for one small matrix.
+    eigenvalues converge too. Accurate to a few ulps of the largest eigenvalue; no LAPACK call
+    (faster for one small matrix).
     """
     scale = 0.0
     for i in range(3):

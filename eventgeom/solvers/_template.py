@@ -2,23 +2,16 @@
 
 Hand-written and problem independent: the generated modules hold only the problem-specific parts
 (coefficient code, index arrays, quotient basis, extraction indices) in a :class:`Template` and call
-:meth:`Template.solve`. Everything is vectorised over a leading batch axis.
+:meth:`Template.solve` (data ``(..., n_data)`` -> complex solutions ``(..., N, n_unknowns)``).
+Everything is vectorised over a leading batch axis and runs in one compiled loop (:func:`jit`).
 
-Method (see ``notes/elimination-templates.md``): for each instance the template matrices are filled
-by flat index arrays, ``C0.ravel()[c0_idx] = c[c0_src]`` and likewise ``C1``; ``X = C0^-1 C1``;
-the action matrix ``M`` (``M b(x) = x_a b(x)`` on the quotient basis ``b``) has unit rows where
-``x_a b_j`` is a basis monomial and rows ``-X[red_x]`` elsewhere; its eigenvectors are ``b(x)`` at
-the solutions, so ``x_k = v[sol_num[k]] / v[sol_den]``. Optionally the real roots get guarded Newton
-steps on the original equations.
-
-Everything runs in one compiled loop over the instances (numba, :func:`jit`; the generated
-modules compile their coefficient code with the same decorator): the fill; ``C0^-1 C1`` by
-:func:`~eventgeom.solvers._kernels.lu_solve` (Gaussian elimination that skips the template's zero
-multipliers: 2-2.8x faster than LAPACK here); the eigen-solve either in full, eigenvectors
-included, by LAPACK's dgeev (:func:`~eventgeom.solvers._kernels.eig_real`), or -- for the real
-solutions only (``real_tol``) -- the eigenvalues by the compiled QR algorithm of
-:mod:`eventgeom.solvers._eig_small` (dgeev as fallback) and one inverse iteration per real
-eigenvalue on the reduced eigenvector system (:func:`_eigenvector_chains`).
+Method (``notes/elimination-templates.md``): ``C0`` and ``C1`` are filled by flat index arrays,
+``X = C0^-1 C1`` (:func:`~eventgeom.solvers._kernels.lu_solve`); the action matrix ``M`` (``M b(x) =
+x_a b(x)`` on the quotient basis ``b``) has unit rows where ``x_a b_j`` is a basis monomial and rows
+``-X[red_x]`` elsewhere; its eigenvectors are ``b(x)`` at the solutions, ``x_k = v[sol_num[k]] /
+v[sol_den]``. The eigen-solve is LAPACK's dgeev in full, or (``real_tol``, real solutions only) the
+eigenvalues by :mod:`eventgeom.solvers._eig_small` and one inverse iteration per real eigenvalue
+(:func:`_eigenvector_chains`). Optionally the real roots get guarded Newton steps.
 """
 
 from __future__ import annotations
@@ -136,8 +129,8 @@ class Template:
         only the solutions whose action eigenvalue is real to ``|Im| <= real_tol (1 + |lambda|)``
         (or, if none, the ``n_fallback`` most nearly real ones) are computed, from the eigenvalues
         alone and each eigenvector by inverse iteration on the reduced system of
-        :func:`_eigenvector_chains` (real arithmetic at ``Re lambda``; about 1.4x faster for the
-        27-solution template); the others are NaN.
+        :func:`_eigenvector_chains` (real arithmetic at ``Re lambda``; faster, ``notes/kernels.md``);
+        the others are NaN.
         """
         data = self.check_data(data)
         batch = data.shape[:-1]

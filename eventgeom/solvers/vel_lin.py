@@ -3,21 +3,15 @@
 Times are absolute seconds; with ``tau = t - t0`` (``t0``: keyword, default ``obs.t0``) the
 constant-velocity model is ``R(tau) = exp([omega]x tau) R0``, ``t(tau) = exp([omega]x tau) t_0 + v tau``.
 
-First-order orthogonality ``n.R0 d + tau omega.((R0 d) x n) = 0`` over every slice gives
-``omega`` (3 unknowns) by least squares; then the collinearity rows of every event at its own
-time, ``h.Q m_c0 + tau v.((Q R0 d) x h) = 0`` with ``Q = exp([omega]x tau)``, give ``v`` by
-least squares. Both are linear and fully vectorised. The only approximation is the first-order
-rotation in the ``omega`` rows: its bias is ``O(|omega| tau)`` relative and vanishes as the time
-span shrinks.
+First-order orthogonality ``n.R0 d + tau omega.((R0 d) x n) = 0`` over every slice gives ``omega`` by
+least squares; then the collinearity rows of every event at its own time, ``h.Q m_c0 + tau v.((Q R0 d) x h)
+= 0`` with ``Q = exp([omega]x tau)``, give ``v`` by least squares. The only approximation is the first-order
+rotation in the ``omega`` rows (bias ``O(|omega| tau)`` relative; see ``notes/velocity.md``).
 
-Minimal data
-------------
-* ``omega``: 3 independent orthogonality rows at ``tau != 0``: **3 lines** seen in **2 windows**
-  (one at ``t0``, one later; the rows of one line at different times are nearly parallel, so a
-  line counts once). Slices at ``tau = 0`` carry no information on ``omega``.
-* ``v``: one collinearity row per event at ``tau != 0``, two independent per line and window,
-  so those 3 lines already give 6 >= 3 rows.
-* every slice needs >= 2 events (an event plane).
+Minimal data: **3 lines** seen in **2 windows** (one at ``t0``, one later; slices at ``tau = 0`` carry no
+information on ``omega``, and the rows of one line at different times are nearly parallel, so a line counts
+once); ``v`` then has 6 >= 3 rows; every slice needs >= 2 events. Entry point :func:`vel_lin`;
+:func:`velocity_verdict` and :data:`REL_STD_MAX` give the ``reliable`` verdict.
 """
 
 from __future__ import annotations

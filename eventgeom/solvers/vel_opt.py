@@ -10,12 +10,9 @@ Jacobian ``dl/domega = -([Q m_c0]x + tau [v]x [Q a0]x) J_l(omega tau) tau``,
 (:func:`eventgeom.solvers._kernels.velocity_residuals_jacobian`); initialised from
 :func:`~eventgeom.solvers.vel_lin`.
 
-Minimal data
-------------
-Six unknowns; each line and window at ``tau != 0`` gives two independent rows, so three lines
-in one window besides ``t0`` suffice for the optimisation itself (6 rows); the default start
-from ``vel_lin`` needs its own minimum (3 lines in 2 windows) — the same. With ``init`` given,
-the same minimum holds (it is checked from the data, not the start).
+Minimal data: six unknowns, two independent rows per line and window at ``tau != 0``: three lines in one
+window besides ``t0`` for the optimisation; the start from ``vel_lin`` (or the check, when ``init`` is
+given) needs 3 lines in 2 windows — the same. Entry point :func:`vel_opt`.
 """
 
 from __future__ import annotations
