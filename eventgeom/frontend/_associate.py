@@ -142,6 +142,72 @@ def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Veloc
     return np.sqrt(gate_px ** 2 + (k_sigma * s) ** 2)
 
 
+def _segment_polarity(l1: NDArray[np.int64], l2: NDArray[np.int64], p: NDArray[np.int8], L: int,
+                      min_events: int = 20, purity: float = 0.9) -> NDArray[np.int64]:
+    """Dominant polarity (0 / 1) of each segment's unambiguous events, ``-1`` when mixed or too few."""
+    m = (l1 >= 0) & (l2 < 0)
+    n = np.bincount(l1[m], minlength=L)
+    on = np.bincount(l1[m], weights=p[m].astype(np.float64), minlength=L)
+    frac = on / np.maximum(n, 1)
+    return np.where(n < min_events, -1, np.where(frac >= purity, 1, np.where(frac <= 1 - purity, 0, -1)))
+
+
+def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt: float, A: Array, B: Array,
+            vis: NDArray[np.bool_], gate: Array, polarity: bool, ratio: float,
+            L: int) -> tuple[NDArray[np.int64], Array, NDArray[np.int8]]:
+    """One association pass: the two nearest gated candidates (compiled), polarity, ratio test."""
+    N = len(events)
+    l1, l2 = np.full(N, -1, np.int64), np.full(N, -1, np.int64)
+    d1, d2 = np.full(N, np.inf), np.full(N, np.inf)
+    if grid is not None:
+        x0, y0, cell, nx, ny = grid
+        start, items = _kernels.build_grid(A, B, vis, gate, x0, y0, cell, nx, ny)
+        _kernels.assign(events.x, events.y, events.t, tab.u, tab.v, tab.width, ta, inv_dt, A, B, gate,
+                        start, items, x0, y0, cell, nx, ny, l1, l2, d1, d2)
+    if polarity and N:
+        pol = _segment_polarity(l1, l2, events.p, L)
+        for la, da in ((l1, d1), (l2, d2)):  # drop candidates of the wrong polarity
+            ps = pol[np.maximum(la, 0)]
+            bad = (la >= 0) & (ps >= 0) & (ps != events.p)
+            la[bad], da[bad] = -1, np.inf
+        swap = (l1 < 0) & (l2 >= 0)
+        l1[swap], d1[swap], l2[swap], d2[swap] = l2[swap], d2[swap], -1, np.inf
+    amb = (l2 >= 0) & (d1 > ratio ** 2 * np.where(l2 >= 0, d2, 0.0))
+    status = np.where(l1 < 0, STATUS_CLUTTER, np.where(amb, STATUS_AMBIGUOUS, STATUS_ASSIGNED)).astype(np.int8)
+    return np.where(status == STATUS_ASSIGNED, l1, -1), np.sqrt(d1), status
+
+
+def _corrected(events: EventArray, tab: Any, label: NDArray[np.int64], camera: PinholeCamera, ta: float,
+               inv_dt: float, A: Array, B: Array, min_events: int = 20) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """Predicted segments moved onto the image lines robustly fitted to their events: each endpoint
+    shifted (at every knot) by its offset to the fitted line at the events' mean time."""
+    L = A.shape[1]
+    sel = np.flatnonzero(label >= 0)
+    order = np.argsort(label[sel], kind="stable")
+    sel = sel[order]
+    cnt = np.bincount(label[sel], minlength=L)
+    start = np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64)
+    h = np.stack([tab.xn[events.y[sel].astype(np.int64) * tab.width + events.x[sel]],
+                  tab.yn[events.y[sel].astype(np.int64) * tab.width + events.x[sel]], np.ones(sel.size)], axis=1)
+    f = 0.5 * (camera.fx + camera.fy)
+    n, _, _, tm, l1, _, n_inl, _ = _kernels.fit_slices(h, events.t[sel], start, 3, 4.685, 2.5, 0.3 / f)
+    moved = (n_inl >= min_events) & (np.sqrt(12 * l1) * f >= 10.0)
+    lp = n @ np.linalg.inv(camera.K)  # pixel lines (L, 3)
+    K = A.shape[0]
+    q = np.clip((tm - ta) * inv_dt, 0, K - 1)
+    k = np.minimum(q.astype(np.int64), K - 2)
+    w = (q - k)[:, None]
+    idx = np.arange(L)
+    out = []
+    for X in (A, B):
+        Xm = (1 - w) * X[k, idx] + w * X[k + 1, idx]  # (L, 2) at the mean time
+        nrm = np.maximum(lp[:, 0] ** 2 + lp[:, 1] ** 2, 1e-300)
+        off = -(lp[:, 0] * Xm[:, 0] + lp[:, 1] * Xm[:, 1] + lp[:, 2]) / nrm
+        delta = np.where(moved[:, None], off[:, None] * lp[:, :2], 0.0)
+        out.append(X + delta[None])
+    return out[0], out[1], moved
+
+
 def _check_cov(covariance: Any) -> Array | None:
     if covariance is None:
         return None
@@ -156,8 +222,9 @@ def _check_cov(covariance: Any) -> Array | None:
 
 def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose,
               velocity: Velocity | None = None, *, t0: float | None = None, covariance: Any = None,
-              gate_px: float = 2.5, k_sigma: float = 3.0, ambiguity_ratio: float = 0.5,
-              near: float = 1e-3, max_interp_px: float = 0.05, cell_px: float = 8.0) -> Association:
+              gate_px: float = 3.0, k_sigma: float = 3.0, ambiguity_ratio: float = 0.3,
+              near: float = 1e-3, max_interp_px: float = 0.05, cell_px: float = 8.0,
+              polarity: bool = True, refine: bool | None = None) -> Association:
     """Assign each event of one window to the nearest projected map segment.
 
     Parameters
@@ -190,6 +257,13 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         Tolerance (px) of the knot interpolation of the projected endpoints.
     cell_px : float
         Side (px) of the spatial grid's cells.
+    polarity : bool
+        Use polarity: a segment whose unambiguous events share one polarity (>= 90 % of >= 20) is
+        no candidate for events of the other (a moving edge fires one polarity; clutter either).
+    refine : bool, optional
+        Second pass: move each predicted segment onto the image line robustly fitted to its
+        first-pass events, then associate again with ``gate_px`` (default: when ``covariance``
+        is given, i.e. when the first pass used wide gates).
 
     Returns
     -------
@@ -241,16 +315,18 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         K = 2 * K - 1
     gate = _gates(line_map, camera, pose, velocity, t0, tk, near, A, B, cov, gate_px, k_sigma)
     n_visible = int(np.count_nonzero(vis.any(axis=0)))
-    label = np.full(N, -1, np.int64)
-    dist = np.full(N, np.inf)
-    status = np.full(N, STATUS_CLUTTER, np.int8)
+    grid = None
     if N and n_visible:
         x0, y0 = float(tab.u.min()), float(tab.v.min())
-        nx = int(np.ceil((tab.u.max() - x0) / cell_px)) + 1
-        ny = int(np.ceil((tab.v.max() - y0) / cell_px)) + 1
-        start, items = _kernels.build_grid(A, B, vis, gate, x0, y0, float(cell_px), nx, ny)
-        _kernels.assign(events.x, events.y, events.t, tab.u, tab.v, tab.width, ta, (K - 1) / (tb - ta), A, B, gate,
-                        start, items, x0, y0, float(cell_px), nx, ny, float(ambiguity_ratio), label, dist, status)
+        grid = (x0, y0, float(cell_px), int(np.ceil((tab.u.max() - x0) / cell_px)) + 1,
+                int(np.ceil((tab.v.max() - y0) / cell_px)) + 1)
+    inv_dt = (K - 1) / (tb - ta)
+    label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L)
+    refine = cov is not None if refine is None else bool(refine)
+    if refine and grid is not None and np.any(status == STATUS_ASSIGNED):
+        A, B, moved = _corrected(events, tab, label, camera, ta, inv_dt, A, B)
+        gate = np.where(moved[None, :], float(gate_px), gate)
+        label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L)
     cnt = np.bincount(status, minlength=3)
     counts = {"events": N, "assigned": int(cnt[0]), "clutter": int(cnt[1]), "ambiguous": int(cnt[2]),
               "visible_segments": n_visible, "knots": K}

@@ -82,11 +82,11 @@ def build_grid(A, B, valid, gate, x0, y0, cell, nx, ny):  # pragma: no cover - c
 
 @jit
 def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x0, y0, cell, nx, ny,
-           ratio, label, dist, status):  # pragma: no cover - compiled
-    """Nearest gated segment of every event (``label`` -1 when none or ambiguous), in place."""
+           lab1, lab2, d1s, d2s):  # pragma: no cover - compiled
+    """The two nearest gated segments of every event (``lab1``, ``lab2``, -1 when none) and their squared
+    distances (``inf`` when none), in place."""
     K = A.shape[0]
     nc = nx * ny
-    r2 = ratio * ratio
     inv_cell = 1.0 / cell
     for e in range(t.shape[0]):
         pix = y[e] * width + x[e]
@@ -105,7 +105,7 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
         g = 1.0 - f
         i = int((u - x0) * inv_cell)
         j = int((v - y0) * inv_cell)
-        best, d1, d2 = -1, np.inf, np.inf
+        best, second, d1, d2 = -1, -1, np.inf, np.inf
         if 0 <= i < nx and 0 <= j < ny:
             c = k * nc + j * nx + i
             for r in range(start[c], start[c + 1]):
@@ -129,21 +129,11 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
                 if d > gl * gl:
                     continue
                 if d < d1:
-                    d2 = d1
-                    d1 = d
-                    best = l
+                    d2, second = d1, best
+                    d1, best = d, l
                 elif d < d2:
-                    d2 = d
-        dist[e] = np.sqrt(d1)
-        if best < 0:
-            label[e] = -1
-            status[e] = STATUS_CLUTTER
-        elif d2 < np.inf and d1 > r2 * d2:
-            label[e] = -1
-            status[e] = STATUS_AMBIGUOUS
-        else:
-            label[e] = best
-            status[e] = STATUS_ASSIGNED
+                    d2, second = d, l
+        lab1[e], lab2[e], d1s[e], d2s[e] = best, second, d1, d2
 
 
 @jit

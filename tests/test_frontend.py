@@ -1,0 +1,184 @@
+"""Front-end on the raw-event simulator: bearings, association (precision, recall, finite extent,
+ambiguity, clutter), event planes, Observations a pose solver accepts, and bad input."""
+
+import numpy as np
+import pytest
+
+from eventgeom import DegenerateError, PinholeCamera, Pose, Velocity, frontend
+from eventgeom.geometry import skew, so3_exp, so3_log
+from eventgeom.io import EventArray
+from eventgeom.linemap import LineMap
+from eventgeom.simulate import KIND_CLUTTER, event_stream, random_line_map, random_trajectory
+from eventgeom.solvers import abs_pol
+
+CAM = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
+T_START = 100.0
+T_MID = 100.05  # windows [T_MID - 5 ms, T_MID + 5 ms]
+
+
+def _window(seed, kind, n_lines=8, speed=200.0, half=0.005, clutter=0.2, noise=1.0):
+    """A 10 ms window of a random trajectory at 1 px noise and 20 % clutter, its true pose/velocity."""
+    rng = np.random.default_rng(seed)
+    m = random_line_map(rng, n_lines, kind)
+    tr = random_trajectory(rng, 0.1, speed, look_at=m, t0=T_START)
+    s = event_stream(rng, m, tr, CAM, t_start=T_MID - half, t_end=T_MID + half, pixel_noise=noise,
+                     clutter_fraction=clutter)
+    # a short smoothing window: the constant-velocity model then stays within ~0.3 px over the window
+    return rng, m, tr, s, tr.pose_at(T_MID), tr.velocity_at(T_MID, smoothing=1e-3)
+
+
+def _scores(assoc, s):
+    truth = s.line_index
+    got = assoc.label >= 0
+    tp = np.count_nonzero(got & (assoc.label == truth))
+    return tp, np.count_nonzero(got), np.count_nonzero(truth >= 0)
+
+
+SCENES = [(10, "3d"), (11, "planar"), (12, "3d"), (13, "planar")]
+
+
+def test_bearings_match_the_camera_and_the_table_is_cached():
+    rng = np.random.default_rng(0)
+    n = 1000
+    ev = EventArray(np.sort(rng.uniform(0, 1, n)), rng.integers(0, 640, n), rng.integers(0, 480, n),
+                    rng.integers(0, 2, n))
+    h = frontend.event_bearings(ev, CAM)
+    ref = CAM.pixels_to_bearings(ev.xy)
+    assert np.abs(h - ref).max() < 1e-12
+    same = PinholeCamera(CAM.K.copy(), 640, 480, CAM.dist.copy())
+    assert frontend.pixel_table(same) is frontend.pixel_table(CAM)
+
+
+def test_association_precision_recall_at_the_true_prediction():
+    tot = np.zeros(3)
+    for seed, kind in SCENES:
+        _, m, _, s, pose, vel = _window(seed, kind)
+        a = frontend.associate(s.events, CAM, m, pose, vel, t0=T_MID)
+        tot += _scores(a, s)
+        c = a.counts
+        assert c["assigned"] + c["clutter"] + c["ambiguous"] == c["events"] == len(s)
+        # clutter is reported: nearly all simulated clutter events stay unassigned (a few fall on a segment)
+        clutter = s.kind == KIND_CLUTTER
+        assert np.mean(a.label[clutter] < 0) > 0.95
+        assert c["visible_segments"] == len(m) and not a.reasons
+    precision, recall = tot[0] / tot[1], tot[0] / tot[2]
+    # pooled over ~30k line events: binomial std of either rate < 0.2 %
+    assert precision >= 0.99, precision
+    assert recall >= 0.95, recall
+
+
+def test_association_from_a_perturbed_prediction_with_its_covariance():
+    tot = np.zeros(3)
+    tot_narrow = np.zeros(3)
+    for seed, kind in SCENES:
+        rng, m, _, s, pose, vel = _window(seed, kind)
+        # prediction error: 0.2 deg about the camera centre and 3 mm, drawn from the stated covariance
+        sd = np.r_[np.full(3, np.radians(0.2)), np.full(3, 0.003)]
+        J = np.eye(6)
+        J[3:, :3] = -skew(pose.t)  # (delta, t) of a rotation about the camera centre
+        cov = J @ np.diag(sd ** 2) @ J.T
+        d = rng.normal(size=6) * sd
+        Q = so3_exp(d[:3])
+        pred = Pose(Q @ pose.R, Q @ pose.t + d[3:])
+        a = frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID, covariance=cov)
+        tot += _scores(a, s)
+        tot_narrow += _scores(frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID), s)
+    precision, recall = tot[0] / tot[1], tot[0] / tot[2]
+    assert precision >= 0.985, precision
+    assert recall >= 0.94, recall
+    assert recall > tot_narrow[0] / tot_narrow[2] + 0.05  # the covariance's gates do the work
+
+
+def _two_segment_scene():
+    """A camera at the origin looking down +z and segments at depth 2 (1 m = 250 px)."""
+    cam = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480)
+    seg = np.array([[[-0.4, 0.0, 2.0], [0.0, 0.0, 2.0]],          # horizontal, u in [219.5, 319.5] at v = 239.5
+                    [[0.2, -0.3, 2.0], [0.2, 0.3, 2.0]],          # vertical at u = 369.5
+                    [[0.224, -0.3, 2.0], [0.224, 0.3, 2.0]],      # vertical at u = 375.5 (6 px from the last)
+                    [[-0.5, 0.35, 2.0], [0.5, 0.35, 2.0]]])       # far away horizontal (v = 327)
+    return cam, LineMap(seg)
+
+
+def test_finite_extent_and_ambiguity():
+    cam, m = _two_segment_scene()
+    u = np.array([250, 300, 319, 330, 345, 372, 368, 379, 500])
+    v = np.array([240, 239, 240, 240, 240, 200, 200, 200, 100])
+    ev = EventArray(np.linspace(0, 1e-3, u.size), u, v, np.zeros(u.size, np.int8))
+    a = frontend.associate(ev, cam, m, Pose.identity(), Velocity.zero(), t0=0.0, gate_px=4.0, ambiguity_ratio=0.5,
+                           polarity=False)
+    # on segment 0; beyond its end by 10.5 px and 25.5 px (on its infinite line: still not assigned);
+    # 2.5 px and 3.5 px from the two close verticals (ratio 0.71 > 0.5): ambiguous;
+    # near one of them only: assigned; nowhere: clutter
+    assert a.label[:3].tolist() == [0, 0, 0]
+    assert a.label[3] == -1 and a.label[4] == -1 and a.status[3] == frontend.STATUS_CLUTTER
+    assert a.status[5] == frontend.STATUS_AMBIGUOUS and a.label[5] == -1
+    assert a.label[6] == 1 and a.label[7] == 2
+    assert a.status[8] == frontend.STATUS_CLUTTER
+    assert np.allclose(a.distance[:3], [0.5, 0.5, 0.5], atol=1e-9)
+
+
+def _true_normals(m, tr, obs):
+    R, t = tr.poses_at(obs.slice_time)
+    L = m.lines
+    d, mo = L.d[obs.slice_line], L.m[obs.slice_line]
+    mc = np.einsum("sij,sj->si", R, mo) + np.cross(t, np.einsum("sij,sj->si", R, d))
+    return mc / np.linalg.norm(mc, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("seed, kind", [(20, "3d"), (21, "planar")])
+def test_event_planes_observations_and_pose(seed, kind):
+    _, m, tr, s, pose, vel = _window(seed, kind, speed=50.0)
+    obs, rep = frontend.process_window(s.events, CAM, m, pose, vel, t0=T_MID)
+    assert rep.ok and rep.counts["lines"] >= 6 and obs.n_slices == rep.counts["slices"]
+    assert obs.t0 == T_MID and np.all(np.abs(obs.event_time - T_MID) <= 0.005 + 1e-12)
+    # events in the Observations: their own times, bearings from their pixels
+    assert np.all(np.diff(obs.event_time[obs.event_slice == 0]) >= 0)
+    n_true = _true_normals(m, tr, obs)
+    ang = np.arccos(np.clip(np.abs(np.sum(n_true * obs.slice_normal, 1)), 0, 1))
+    std = np.sqrt(np.trace(rep.slice_cov, axis1=1, axis2=2))  # first-order std of the normal's direction (rad)
+    # errors consistent with the predicted std: a 2-dof error / its rms std is rarely beyond 3, with a
+    # floor for the model's own error (the plane of a moving edge, pixel quantisation): 0.05 deg
+    assert np.all(ang <= 4 * std + np.radians(0.05)), np.degrees(ang / std)
+    assert np.median(ang / std) < 2.0
+    P = abs_pol(m.lines, obs.window(0), refine=True)[0]
+    assert np.degrees(np.linalg.norm(so3_log(P.R @ pose.R.T))) < 0.5
+    assert np.linalg.norm(P.center - pose.center) < 0.02  # about 1.5 % of the distance to the map (1.5)
+
+
+def test_time_slices_and_dropped_slices():
+    _, m, _, s, pose, vel = _window(30, "3d")
+    obs1, rep1 = frontend.process_window(s.events, CAM, m, pose, vel, t0=T_MID)
+    obs2, rep2 = frontend.process_window(s.events, CAM, m, pose, vel, t0=T_MID, slice_duration=0.0025)
+    assert obs2.n_slices > obs1.n_slices and set(obs2.lines_used) <= set(obs1.lines_used)
+    for k in np.unique(obs2.slice_line):
+        t = obs2.slice_time[obs2.slice_line == k]
+        assert np.all(np.diff(np.sort(t)) > 0.001)  # one slice per 2.5 ms bin
+    obs3, rep3 = frontend.process_window(s.events, CAM, m, pose, vel, t0=T_MID,
+                                         slice_options={"min_events": 10 ** 6})
+    assert obs3.n_slices == 0 and rep3.counts["dropped_few"] >= rep1.counts["slices"] and not rep3.ok
+
+
+def test_bad_input():
+    _, m, _, s, pose, vel = _window(40, "3d", clutter=0.0)
+    ev = s.events
+    perm = np.random.default_rng(1).permutation(len(ev))
+    with pytest.raises(ValueError, match="sorted"):
+        frontend.associate(ev.select(perm), CAM, m, pose, vel)
+    bad = EventArray(ev.t, np.where(np.arange(len(ev)) == 3, 700, ev.x), ev.y, ev.p)
+    with pytest.raises(ValueError, match="events.x"):
+        frontend.process_window(bad, CAM, m, pose, vel)
+    # an empty window: flagged, no crash
+    obs, rep = frontend.process_window(EventArray.empty(), CAM, m, pose, vel, t0=T_MID)
+    assert obs.n_slices == 0 and not rep.ok and "no events" in rep.reasons[0]
+    # a map of two lines
+    with pytest.raises(DegenerateError, match=">= 3"):
+        frontend.process_window(ev, CAM, m.subset([0, 1]), pose, vel)
+    # map in mm, pose in m: nothing projects into the image -> flagged, nothing used
+    mm = LineMap(m.segments * 1000.0)
+    obs, rep = frontend.process_window(ev, CAM, mm, pose, vel, t0=T_MID)
+    assert not rep.ok and rep.counts["visible_segments"] == 0 and "units" in rep.reasons[0]
+    assert obs.n_slices == 0 and rep.counts["assigned"] == 0
+    with pytest.raises(ValueError, match="covariance"):
+        frontend.associate(ev, CAM, m, pose, vel, covariance=np.eye(5))
+    with pytest.raises(ValueError, match="sensor"):
+        frontend.associate(ev, PinholeCamera(CAM.K), m, pose, vel)
