@@ -30,6 +30,9 @@ Array = NDArray[np.float64]
 STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = (_kernels.STATUS_ASSIGNED, _kernels.STATUS_CLUTTER,
                                                      _kernels.STATUS_AMBIGUOUS)
 MAX_KNOTS = 129
+#: a segment has a dominant polarity when >= POLARITY_PURITY of its >= POLARITY_MIN_EVENTS single-candidate
+#: events share it
+POLARITY_PURITY, POLARITY_MIN_EVENTS = 0.9, 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,16 +145,6 @@ def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Veloc
     return np.sqrt(gate_px ** 2 + (k_sigma * s) ** 2)
 
 
-def _segment_polarity(l1: NDArray[np.int64], l2: NDArray[np.int64], p: NDArray[np.int8], L: int,
-                      min_events: int = 20, purity: float = 0.9) -> NDArray[np.int64]:
-    """Dominant polarity (0 / 1) of each segment's unambiguous events, ``-1`` when mixed or too few."""
-    m = (l1 >= 0) & (l2 < 0)
-    n = np.bincount(l1[m], minlength=L)
-    on = np.bincount(l1[m], weights=p[m].astype(np.float64), minlength=L)
-    frac = on / np.maximum(n, 1)
-    return np.where(n < min_events, -1, np.where(frac >= purity, 1, np.where(frac <= 1 - purity, 0, -1)))
-
-
 def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt: float, A: Array, B: Array,
             vis: NDArray[np.bool_], gate: Array, polarity: bool, ratio: float,
             L: int) -> tuple[NDArray[np.int64], Array, NDArray[np.int8]]:
@@ -159,22 +152,21 @@ def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt:
     N = len(events)
     l1, l2 = np.full(N, -1, np.int64), np.full(N, -1, np.int64)
     d1, d2 = np.full(N, np.inf), np.full(N, np.inf)
+    n_seg, on_seg = np.zeros(L, np.int64), np.zeros(L, np.int64)
     if grid is not None:
         x0, y0, cell, nx, ny = grid
         start, items = _kernels.build_grid(A, B, vis, gate, x0, y0, cell, nx, ny)
-        _kernels.assign(events.x, events.y, events.t, tab.u, tab.v, tab.width, ta, inv_dt, A, B, gate,
-                        start, items, x0, y0, cell, nx, ny, l1, l2, d1, d2)
-    if polarity and N:
-        pol = _segment_polarity(l1, l2, events.p, L)
-        for la, da in ((l1, d1), (l2, d2)):  # drop candidates of the wrong polarity
-            ps = pol[np.maximum(la, 0)]
-            bad = (la >= 0) & (ps >= 0) & (ps != events.p)
-            la[bad], da[bad] = -1, np.inf
-        swap = (l1 < 0) & (l2 >= 0)
-        l1[swap], d1[swap], l2[swap], d2[swap] = l2[swap], d2[swap], -1, np.inf
-    amb = (l2 >= 0) & (d1 > ratio ** 2 * np.where(l2 >= 0, d2, 0.0))
-    status = np.where(l1 < 0, STATUS_CLUTTER, np.where(amb, STATUS_AMBIGUOUS, STATUS_ASSIGNED)).astype(np.int8)
-    return np.where(status == STATUS_ASSIGNED, l1, -1), np.sqrt(d1), status
+        _kernels.assign(events.x, events.y, events.p, events.t, tab.uv, tab.width, ta, inv_dt,
+                        _kernels.interval_table(A, B, gate), start, items, x0, y0, cell, nx, ny, l1, l2, d1, d2,
+                        n_seg, on_seg)
+    pol = np.full(L, -1, np.int64)
+    if polarity:
+        frac = on_seg / np.maximum(n_seg, 1)
+        pol = np.where(n_seg < POLARITY_MIN_EVENTS, -1, np.where(frac >= POLARITY_PURITY, 1,
+                                                                 np.where(frac <= 1 - POLARITY_PURITY, 0, -1)))
+    label, dist, status = np.empty(N, np.int64), np.empty(N), np.empty(N, np.int8)
+    _kernels.decide(l1, l2, d1, d2, events.p, pol, float(ratio) ** 2, label, dist, status)
+    return label, dist, status
 
 
 def _corrected(events: EventArray, tab: Any, label: NDArray[np.int64], camera: PinholeCamera, ta: float,

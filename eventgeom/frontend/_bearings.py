@@ -33,6 +33,8 @@ class PixelTable:
     u, v : ndarray, shape (W * H,)
         Undistorted pixels of the ideal pinhole camera with the same ``K`` (where distances in
         pixels are measured).
+    uv : ndarray, shape (W * H, 2)
+        ``(u, v)`` interleaved (one memory access per event in compiled loops).
     """
 
     width: int
@@ -41,6 +43,7 @@ class PixelTable:
     yn: Array
     u: Array
     v: Array
+    uv: Array
 
 
 @lru_cache(maxsize=8)
@@ -49,7 +52,7 @@ def _table(K: bytes, dist: bytes, width: int, height: int) -> PixelTable:
     yy, xx = np.divmod(np.arange(width * height), width)
     xy = cam.pixels_to_normalized(np.stack([xx, yy], axis=1).astype(np.float64))
     uv = cam.normalized_to_pixels(xy, distort=False)
-    cols = [np.ascontiguousarray(a) for a in (xy[:, 0], xy[:, 1], uv[:, 0], uv[:, 1])]
+    cols = [np.ascontiguousarray(a) for a in (xy[:, 0], xy[:, 1], uv[:, 0], uv[:, 1], uv)]
     for a in cols:
         a.setflags(write=False)
     return PixelTable(width, height, *cols)

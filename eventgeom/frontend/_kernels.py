@@ -80,29 +80,37 @@ def build_grid(A, B, valid, gate, x0, y0, cell, nx, ny):  # pragma: no cover - c
     return start, items
 
 
+def interval_table(A, B, gate):
+    """Per interval and segment ``(ax, ay, dx, dy, dax, day, ddx, ddy, gate^2)`` (K-1, L, 9): the endpoint
+    ``a = A_k + f dA`` and the direction ``d = (B - A)_k + f d(B - A)`` at the fraction ``f`` of the interval."""
+    D = B - A
+    return np.ascontiguousarray(np.concatenate([A[:-1], D[:-1], A[1:] - A[:-1], D[1:] - D[:-1],
+                                                (gate * gate)[..., None]], axis=-1))
+
+
 @jit
-def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x0, y0, cell, nx, ny,
-           lab1, lab2, d1s, d2s):  # pragma: no cover - compiled
+def assign(x, y, p, t, tab_uv, width, ta, inv_dt, seg, start, items, x0, y0, cell, nx, ny,
+           lab1, lab2, d1s, d2s, n_seg, on_seg):  # pragma: no cover - compiled
     """The two nearest gated segments of every event (``lab1``, ``lab2``, -1 when none) and their squared
-    distances (``inf`` when none), in place."""
-    K = A.shape[0]
+    distances (``inf`` when none), in place; ``n_seg`` / ``on_seg`` (L,) count each segment's events with
+    a single candidate and those of them with polarity 1. ``seg``: :func:`interval_table`."""
+    K1 = seg.shape[0]
     nc = nx * ny
     inv_cell = 1.0 / cell
     for e in range(t.shape[0]):
         pix = y[e] * width + x[e]
-        u, v = tab_u[pix], tab_v[pix]
+        u, v = tab_uv[pix, 0], tab_uv[pix, 1]
         q = (t[e] - ta) * inv_dt
         k = int(q)
         if k < 0:
             k = 0
-        elif k > K - 2:
-            k = K - 2
+        elif k > K1 - 1:
+            k = K1 - 1
         f = q - k
         if f < 0.0:
             f = 0.0
         elif f > 1.0:
             f = 1.0
-        g = 1.0 - f
         i = int((u - x0) * inv_cell)
         j = int((v - y0) * inv_cell)
         best, second, d1, d2 = -1, -1, np.inf, np.inf
@@ -110,11 +118,11 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
             c = k * nc + j * nx + i
             for r in range(start[c], start[c + 1]):
                 l = items[r]
-                ax = g * A[k, l, 0] + f * A[k + 1, l, 0]
-                ay = g * A[k, l, 1] + f * A[k + 1, l, 1]
-                dx = g * B[k, l, 0] + f * B[k + 1, l, 0] - ax
-                dy = g * B[k, l, 1] + f * B[k + 1, l, 1] - ay
-                wx, wy = u - ax, v - ay
+                sg = seg[k, l]
+                wx = u - (sg[0] + f * sg[4])
+                wy = v - (sg[1] + f * sg[5])
+                dx = sg[2] + f * sg[6]
+                dy = sg[3] + f * sg[7]
                 ll = dx * dx + dy * dy
                 sp = wx * dx + wy * dy
                 if sp <= 0.0 or ll <= 0.0:
@@ -125,8 +133,7 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
                 else:
                     cr = wx * dy - wy * dx
                     d = cr * cr / ll
-                gl = gate[k, l]
-                if d > gl * gl:
+                if d > sg[8]:
                     continue
                 if d < d1:
                     d2, second = d1, best
@@ -134,6 +141,31 @@ def assign(x, y, t, tab_u, tab_v, width, ta, inv_dt, A, B, gate, start, items, x
                 elif d < d2:
                     d2, second = d, l
         lab1[e], lab2[e], d1s[e], d2s[e] = best, second, d1, d2
+        if best >= 0 and second < 0:
+            n_seg[best] += 1
+            on_seg[best] += p[e]
+
+
+@jit
+def decide(lab1, lab2, d1s, d2s, p, pol, ratio2, label, dist, status):  # pragma: no cover - compiled
+    """Final label / distance (px) / status of every event: candidates whose segment has the other dominant
+    polarity (``pol`` (L,) 0 / 1, -1: none) are dropped, then the ratio test ``d1 > ratio^2 d2`` (squared)."""
+    for e in range(lab1.shape[0]):
+        a, b, da, db = lab1[e], lab2[e], d1s[e], d2s[e]
+        if b >= 0 and pol[b] >= 0 and pol[b] != p[e]:
+            b, db = -1, np.inf
+        if a >= 0 and pol[a] >= 0 and pol[a] != p[e]:
+            a, da, b, db = b, db, -1, np.inf
+        dist[e] = np.sqrt(da)
+        if a < 0:
+            label[e] = -1
+            status[e] = STATUS_CLUTTER
+        elif b >= 0 and da > ratio2 * db:
+            label[e] = -1
+            status[e] = STATUS_AMBIGUOUS
+        else:
+            label[e] = a
+            status[e] = STATUS_ASSIGNED
 
 
 @jit

@@ -129,7 +129,7 @@ def build_observations(events: EventArray, camera: PinholeCamera, line_map: Line
     h = lookup_bearings(pixel_table(camera), events.x[sel], events.y[sel])
     et = events.t[sel]
     f = 0.5 * (camera.fx + camera.fy)
-    n, sigma, C, st, l1, l2, n_inl, inl = _kernels.fit_slices(h, et, start, 4, TUKEY_C, INLIER_K, min_sigma_px / f)
+    n, sigma, C, st, l1, l2, n_inl, inl = _kernels.fit_slices(h, et, start, 3, TUKEY_C, INLIER_K, min_sigma_px / f)
     few = n_inl < min_events
     shape_ok = (np.sqrt(12 * l1) * f >= min_length_px) & (np.sqrt(l1) >= min_elongation * np.sqrt(l2))
     good = ~few & shape_ok
