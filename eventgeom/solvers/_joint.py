@@ -274,9 +274,10 @@ def _joint_info(lines: Lines3D, obs: Observations, pose: Pose, vel: Velocity, t0
         s2 = (sig_px / focal) ** 2  # type: ignore[operator]
     else:
         s2 = float(np.sum(wt * r * r)) / max(float(np.sum(wt)) - p, 1.0)
-    sv = np.linalg.svd(Jw, compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-    inv = _inv_psd(Jw.T @ Jw)
+    JtJ = Jw.T @ Jw
+    ev = np.linalg.eigvalsh(JtJ)  # singular values of Jw squared (an SVD of the tall Jw costs 10x more)
+    cond = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
+    inv = _inv_psd(JtJ)
     reasons = []
     if inv is None:
         cov = np.full((12, 12), np.inf)
