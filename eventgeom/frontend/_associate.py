@@ -305,13 +305,22 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         if not np.any(use) or err[use].max() <= max_interp_px:
             break
         K = 2 * K - 1
+    # knots close enough that a segment moves at most half a cell per interval (few candidates per cell)
+    both = vis[1:] & vis[:-1]
+    if np.any(both):
+        mot = np.maximum(np.linalg.norm(A[1:] - A[:-1], axis=-1), np.linalg.norm(B[1:] - B[:-1], axis=-1))[both].max()
+        K2 = min(int(np.ceil((K - 1) * mot / (0.5 * cell_px))) + 1, MAX_KNOTS)
+        if K2 > K:
+            K = K2
+            tk = np.linspace(ta, tb, K)
+            A, B, valid = project_segments(line_map, camera, pose, velocity, t0, tk, near)
+            vis = _visible(A, B, valid, camera, 4 * gate_px)
     gate = _gates(line_map, camera, pose, velocity, t0, tk, near, A, B, cov, gate_px, k_sigma)
     n_visible = int(np.count_nonzero(vis.any(axis=0)))
     grid = None
     if N and n_visible:
-        x0, y0 = float(tab.u.min()), float(tab.v.min())
-        grid = (x0, y0, float(cell_px), int(np.ceil((tab.u.max() - x0) / cell_px)) + 1,
-                int(np.ceil((tab.v.max() - y0) / cell_px)) + 1)
+        x0, y0, x1, y1 = tab.bounds
+        grid = (x0, y0, float(cell_px), int(np.ceil((x1 - x0) / cell_px)) + 1, int(np.ceil((y1 - y0) / cell_px)) + 1)
     inv_dt = (K - 1) / (tb - ta)
     label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L)
     refine = cov is not None if refine is None else bool(refine)

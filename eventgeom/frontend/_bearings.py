@@ -35,6 +35,8 @@ class PixelTable:
         pixels are measured).
     uv : ndarray, shape (W * H, 2)
         ``(u, v)`` interleaved (one memory access per event in compiled loops).
+    bounds : tuple of float
+        ``(u_min, v_min, u_max, v_max)`` over the sensor.
     """
 
     width: int
@@ -44,6 +46,7 @@ class PixelTable:
     u: Array
     v: Array
     uv: Array
+    bounds: tuple[float, float, float, float]
 
 
 @lru_cache(maxsize=8)
@@ -55,7 +58,8 @@ def _table(K: bytes, dist: bytes, width: int, height: int) -> PixelTable:
     cols = [np.ascontiguousarray(a) for a in (xy[:, 0], xy[:, 1], uv[:, 0], uv[:, 1], uv)]
     for a in cols:
         a.setflags(write=False)
-    return PixelTable(width, height, *cols)
+    bounds = (float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max()))
+    return PixelTable(width, height, *cols, bounds)
 
 
 def pixel_table(camera: PinholeCamera) -> PixelTable:

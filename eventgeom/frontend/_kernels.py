@@ -118,11 +118,10 @@ def assign(x, y, p, t, tab_uv, width, ta, inv_dt, seg, start, items, x0, y0, cel
             c = k * nc + j * nx + i
             for r in range(start[c], start[c + 1]):
                 l = items[r]
-                sg = seg[k, l]
-                wx = u - (sg[0] + f * sg[4])
-                wy = v - (sg[1] + f * sg[5])
-                dx = sg[2] + f * sg[6]
-                dy = sg[3] + f * sg[7]
+                wx = u - (seg[k, l, 0] + f * seg[k, l, 4])
+                wy = v - (seg[k, l, 1] + f * seg[k, l, 5])
+                dx = seg[k, l, 2] + f * seg[k, l, 6]
+                dy = seg[k, l, 3] + f * seg[k, l, 7]
                 ll = dx * dx + dy * dy
                 sp = wx * dx + wy * dy
                 if sp <= 0.0 or ll <= 0.0:
@@ -133,7 +132,7 @@ def assign(x, y, p, t, tab_uv, width, ta, inv_dt, seg, start, items, x0, y0, cel
                 else:
                     cr = wx * dy - wy * dx
                     d = cr * cr / ll
-                if d > sg[8]:
+                if d > seg[k, l, 8]:
                     continue
                 if d < d1:
                     d2, second = d1, best
