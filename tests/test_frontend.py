@@ -62,7 +62,8 @@ def test_association_precision_recall_at_the_true_prediction():
         assert np.mean(a.label[clutter] < 0) > 0.95
         assert c["visible_segments"] == len(m) and not a.reasons
     precision, recall = tot[0] / tot[1], tot[0] / tot[2]
-    # pooled over ~30k line events: binomial std of either rate < 0.2 %
+    # pooled over ~21k line events: binomial std ~0.06 % (precision), ~0.12 % (recall); measured on 8 other
+    # seeds: 99.4 % and 97.9 %
     assert precision >= 0.99, precision
     assert recall >= 0.95, recall
 
@@ -84,8 +85,9 @@ def test_association_from_a_perturbed_prediction_with_its_covariance():
         tot += _scores(a, s)
         tot_narrow += _scores(frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID), s)
     precision, recall = tot[0] / tot[1], tot[0] / tot[2]
-    assert precision >= 0.985, precision
-    assert recall >= 0.94, recall
+    # as at the true pose: the second pass re-associates on the refitted lines with the narrow gate
+    assert precision >= 0.99, precision
+    assert recall >= 0.95, recall
     assert recall > tot_narrow[0] / tot_narrow[2] + 0.05  # the covariance's gates do the work
 
 
