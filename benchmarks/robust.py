@@ -8,7 +8,7 @@ a fraction of the slices is given a random other line. On the same trials:
 sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``); beside them the oracle that knows
 the right slices (``abs_pol(refine=True)`` on them). Success: <= 1 deg and
 <= 2 % translation; a result not found counts as a failure. Time: median wall and process-CPU time
-per call (the machine is shared; CPU time is less sensitive to other jobs). Also the median cost per
+per call (CPU time is less sensitive to other processes preempting this one). Also the median cost per
 sample of the batched minimal solver (``abs_pol_minimal_batch``, 32 samples per call).
 
 Usage::
@@ -22,7 +22,7 @@ import argparse
 import os
 import time
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; no thread contention on a shared box
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices: no BLAS threads
 
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402

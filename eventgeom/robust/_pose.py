@@ -34,8 +34,9 @@ Array = NDArray[np.float64]
 THRESHOLD_PX = 3.0
 #: Fewest distinct inlier lines of a pose reported as found (three lines fit up to 8 poses exactly).
 MIN_LINES_FOUND = 4
-#: A pose whose 3-sigma rotation bound (covariance on its inliers) exceeds this is not reported as found.
-ROTATION_BOUND_FOUND_DEG = 5.0
+#: A pose whose 3-sigma rotation bound (covariance on its inliers) exceeds this is not reported as found
+#: (the solvers' reliability bound; measurements in notes/robust.md).
+ROTATION_BOUND_FOUND_DEG = 2.0
 #: Two line directions with ``|d_i x d_j|`` below this are parallel; lines with a reciprocal product
 #: below this (relative to their moments) are coplanar.
 PARALLEL_TOL = 1e-6
