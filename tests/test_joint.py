@@ -148,3 +148,25 @@ def test_bad_input():
         refine_pose_velocity(L, o, p, v, t0=1e6)
     with pytest.raises(DegenerateError):
         refine_pose_velocity(L, o.subset([0, 1]), p, v)
+
+
+def test_figures_return_figures():
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from eventgeom.experiments.joint import joint_vs_independent_figure, nees_figure
+
+    rng = np.random.default_rng(8)
+    acc = pd.DataFrame([dict(trial=i, method=m, rot_deg=rng.gamma(2, s), trans_pct=rng.gamma(2, s),
+                             omega_pct=rng.gamma(2, 10 * s), v_pct=rng.gamma(2, s))
+                        for i in range(15) for m, s in (("independent", 0.05), ("joint", 0.025), ("floor", 0.025))])
+    fig = joint_vs_independent_figure(acc)
+    assert isinstance(fig, Figure) and len(fig.axes) == 4
+    assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["independent", "joint", "floor"]
+    nd = pd.DataFrame([dict(estimate=e, dof=k, noise_px=px, nees=rng.chisquare(k))
+                       for e, k in (("pose", 6), ("velocity", 6), ("joint", 12)) for px in (0.5, 1.0)
+                       for _ in range(30)])
+    fig = nees_figure(nd)
+    assert isinstance(fig, Figure) and len(fig.axes) == 3
+    with pytest.raises(ValueError, match="nees"):
+        nees_figure(nd.drop(columns="nees"))

@@ -1,0 +1,117 @@
+"""Joint pose-velocity refinement against the independent estimates, and the covariances' consistency.
+
+Accuracy (``--trials``, default 200): reference protocol (``REFERENCE_PROTOCOL``: 20 lines, 20 windows,
+15 events, 1 px, 1 ms window-time noise). Methods: ``independent`` (``abs_pol(obs.window(0),
+refine=True)`` then ``vel_opt`` at that pose), ``joint`` (:func:`refine_pose_velocity` from that pose and
+``vel_lin``), ``joint_offsets`` (the same with ``time_offsets=True``), ``floor`` (joint LM from the
+truth), ``floor_offsets``. Prints median / 90th percentile errors and median time per call.
+
+Consistency (``--nees-trials``, default 500): protocol scenes at 0.5 / 1 / 2 px with exact times (and
+at 1 px with 1 ms jitter): mean NEES of the pose (``refine_pose`` on window 0, distances only,
+:func:`pose_covariance`), the velocity (``vel_opt`` at the true pose, :func:`velocity_covariance`) and
+the joint estimate (12), against the 95 % chi-square band of the mean.
+
+``--out DIR`` writes ``joint_accuracy.csv``, ``joint_nees.csv`` and the two figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.stats import chi2
+
+from eventgeom.metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
+from eventgeom.simulate import REFERENCE_PROTOCOL, reference_scene
+from eventgeom.solvers import abs_pol, refine_pose, vel_lin, vel_opt
+from eventgeom.solvers._joint import nees, pose_covariance, refine_pose_velocity, velocity_covariance
+
+
+def _errors(sc, p, v) -> dict:
+    return dict(rot_deg=rotation_error_deg(sc.pose.R, p.R), trans_pct=translation_error_pct(sc.pose.t, p.t),
+                omega_pct=velocity_error_pct(sc.velocity.omega, v.omega), v_pct=velocity_error_pct(sc.velocity.v, v.v))
+
+
+def accuracy(n: int, seed: int = 0) -> pd.DataFrame:
+    rows = []
+    for i in range(n):
+        sc = reference_scene(np.random.default_rng([seed, i]), **REFERENCE_PROTOCOL)
+        L, o = sc.lines, sc.obs
+        t = time.perf_counter()
+        p0 = abs_pol(L, o.window(0), refine=True)[0]
+        t_pose = time.perf_counter() - t
+        t = time.perf_counter()
+        vo = vel_opt(L, o, p0)[0]
+        secs = t_pose + time.perf_counter() - t
+        rows.append(dict(trial=i, method="independent", seconds=secs, **_errors(sc, p0, vo)))
+        v0 = vel_lin(L, o, p0)[0]
+        for name, start, kw in (("joint", (p0, v0), {}), ("joint_offsets", (p0, v0), dict(time_offsets=True)),
+                                ("floor", (sc.pose, sc.velocity), {}),
+                                ("floor_offsets", (sc.pose, sc.velocity), dict(time_offsets=True))):
+            t = time.perf_counter()
+            p, v = refine_pose_velocity(L, o, *start, **kw)
+            rows.append(dict(trial=i, method=name, seconds=time.perf_counter() - t, **_errors(sc, p, v)))
+    return pd.DataFrame(rows)
+
+
+def consistency(n: int, seed: int = 1) -> pd.DataFrame:
+    rows = []
+    proto = {k: v for k, v in REFERENCE_PROTOCOL.items() if k not in ("pixel_noise", "time_noise")}
+    for px, tn in ((0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (1.0, 1e-3)):
+        for i in range(n):
+            sc = reference_scene(np.random.default_rng([seed, int(10 * px), int(tn * 1e4), i]), pixel_noise=px,
+                                 time_noise=tn, **proto)
+            L, o = sc.lines, sc.obs
+            w0 = o.window(0)
+            p = refine_pose(L, w0, sc.pose, orth_weight=0.0)
+            base = dict(trial=i, noise_px=px, time_noise_ms=1e3 * tn)
+            rows.append(dict(base, estimate="pose", dof=6, nees=nees(pose_covariance(L, w0, p), sc.pose, p)))
+            v = vel_opt(L, o, sc.pose)[0]
+            rows.append(dict(base, estimate="velocity", dof=6,
+                             nees=nees(velocity_covariance(L, o, sc.pose, v), vel_true=sc.velocity, vel_est=v)))
+            pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True)
+            rows.append(dict(base, estimate="joint", dof=12,
+                             nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
+            if tn > 0:
+                pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True, time_offsets=True)
+                rows.append(dict(base, estimate="joint_offsets", dof=12,
+                                 nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=200)
+    ap.add_argument("--nees-trials", type=int, default=500)
+    ap.add_argument("--out", type=Path, default=None)
+    a = ap.parse_args()
+    refine_pose_velocity(*(lambda s: (s.lines, s.obs, s.pose, s.velocity))(
+        reference_scene(np.random.default_rng(0), **REFERENCE_PROTOCOL)))  # compile / load the kernels
+    df = accuracy(a.trials)
+    print(f"accuracy, {a.trials} protocol trials: median (90th percentile)")
+    for m, g in df.groupby("method", sort=False):
+        cells = [f"{k} {g[k].median():.4g} ({g[k].quantile(0.9):.4g})" for k in ("rot_deg", "trans_pct", "omega_pct",
+                                                                                  "v_pct")]
+        print(f"  {m:14s} " + "  ".join(cells) + f"  time {1e3 * g['seconds'].median():.1f} ms")
+    nd = consistency(a.nees_trials)
+    print(f"NEES, {a.nees_trials} trials per row: mean [95 % band of the mean]")
+    for (px, tn, est), g in nd.groupby(["noise_px", "time_noise_ms", "estimate"], sort=False):
+        k, n = int(g["dof"].iloc[0]), len(g)
+        lo, hi = chi2.ppf([0.025, 0.975], k * n) / n
+        print(f"  {px:g} px, {tn:g} ms  {est:14s} {g['nees'].mean():8.2f}  [{lo:.2f}, {hi:.2f}]  "
+              f"median {g['nees'].median():.2f}")
+    if a.out is not None:
+        from eventgeom.experiments.joint import joint_vs_independent_figure, nees_figure
+
+        a.out.mkdir(parents=True, exist_ok=True)
+        df.to_csv(a.out / "joint_accuracy.csv", index=False)
+        nd.to_csv(a.out / "joint_nees.csv", index=False)
+        joint_vs_independent_figure(df).savefig(a.out / "joint_vs_independent.png", dpi=110)
+        nees_figure(nd).savefig(a.out / "joint_nees.png", dpi=110)
+
+
+if __name__ == "__main__":
+    main()
