@@ -215,7 +215,7 @@ def _check_cov(covariance: Any) -> Array | None:
 def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose,
               velocity: Velocity | None = None, *, t0: float | None = None, covariance: Any = None,
               gate_px: float = 3.0, k_sigma: float = 3.0, ambiguity_ratio: float = 0.3,
-              near: float = 1e-3, max_interp_px: float = 0.05, cell_px: float = 8.0,
+              near: float = 1e-3, max_interp_px: float = 0.05, cell_px: float = 16.0,
               polarity: bool = True, refine: bool | None = None) -> Association:
     """Assign each event of one window to the nearest projected map segment.
 
