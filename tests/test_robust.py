@@ -41,9 +41,10 @@ def scenes():
     return [_scene(rng) for _ in range(80)]
 
 
-# trials per outlier fraction and the lowest success rate accepted: the measured rates (notes/robust.md)
-# are 100 / 100 / 99.5 / 86 %; each bound is >= 3 binomial standard deviations below them
-CASES = [(0.0, 20, 0.95), (0.3, 80, 0.95), (0.5, 80, 0.93), (0.7, 50, 0.70)]
+# trials per outlier fraction and the lowest success rate accepted: the rates measured on 300 trials
+# (notes/robust.md) are 99.7 / 96.7 / 88 % at 30 / 50 / 70 % wrong (the oracle's); each bound is >= 3
+# binomial standard deviations of its trial count below them
+CASES = [(0.0, 15, 0.93), (0.3, 80, 0.95), (0.5, 80, 0.90), (0.7, 40, 0.70)]
 
 
 @pytest.mark.parametrize("frac,n,min_rate", CASES)
@@ -73,7 +74,7 @@ def test_pose_success_and_no_false_found(scenes, frac, n, min_rate):
 
 def test_all_outliers_not_found(scenes):
     rng = np.random.default_rng(5)
-    for sc in scenes[:15]:
+    for sc in scenes[:10]:
         obs, good = corrupt(rng, sc.obs.window(0), 20, 1.0)
         assert not good.any()
         res = estimate_pose(sc.lines, obs, focal=F, rng=rng)

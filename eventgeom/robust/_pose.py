@@ -153,8 +153,9 @@ class PoseEstimator:
             c1 = float(r1[rows] @ r1[rows])
             if not c1 < cost:
                 break
+            converged = c1 > (1.0 - 1e-8) * cost
             R, t, r, J, cost = R1, t1, r1, J1, c1
-            if np.linalg.norm(dx) < 1e-10:
+            if converged:
                 break
         return R, t
 

@@ -151,8 +151,8 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
 
     ``prior`` (a model) is scored first. Samples are drawn ``options.batch_size`` at a time and solved
     together; the best candidate of a batch that beats the best so far is refined on its inliers and
-    re-scored (``lo_rounds`` times, while it improves); the iteration count adapts to the best inlier
-    count. Returns a :class:`DriverOutput` (model None when no candidate had any inlier).
+    re-scored (``lo_rounds`` times, while it improves and its inliers change); the iteration count
+    adapts to the best inlier count. Returns a :class:`DriverOutput` (model None when no candidate had any inlier).
     """
     opt = options or RansacOptions()
     gen = rng if rng is not None else np.random.default_rng(DEFAULT_SEED)
@@ -168,7 +168,10 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
             s2, inl2 = estimator.score_model(cand)
             if not s2 < score:
                 break
+            same = np.array_equal(inl2, inl)
             model, score, inl = cand, s2, inl2
+            if same:  # the same inliers: refining again returns the same optimum
+                break
         if score < out.score:
             out.model, out.score, out.inliers = model, score, inl
 
