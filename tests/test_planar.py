@@ -28,7 +28,8 @@ def test_planar_scene_is_planar_in_a_world_frame_of_its_own():
         sc = _scene(seed, pixel_noise=0.0, world_offset=7.0)
         P = sc.segments.reshape(-1, 3)
         pl = fit_plane(sc.lines, np.arange(len(sc.lines)))
-        assert np.max(np.abs(P @ pl.normal - pl.offset)) < 1e-9 and pl.planarity < 1e-12
+        # the planarity is the square root of a 3x3 scatter's smallest eigenvalue: resolved to ~sqrt(eps)
+        assert np.max(np.abs(P @ pl.normal - pl.offset)) < 1e-9 and pl.planarity < 1e-7
         assert abs(np.linalg.norm(pl.center) - 7.0) < 3.0  # the plane is far from the world origin
         sc = _scene(seed, pixel_noise=0.0, off_plane=0.002)
         pl = fit_plane(sc.lines, np.arange(len(sc.lines)))
@@ -97,9 +98,11 @@ def test_abs_pol_carries_the_mirror_and_ranks_by_cheirality():
         Rs = np.stack([p.R for p in poses])
         N = fit_plane(sc.lines, w0.lines_used).normal
         M = mirrored(poses[0].R[None], N)[0]
-        assert min(np.linalg.norm(Rs - M, axis=(1, 2))) < 1e-6
+        # the mirror of the best is a candidate (polished on its own: equal up to the noise), behind the camera
+        k = int(np.argmin(np.linalg.norm(Rs - M, axis=(1, 2))))
+        assert k > 0 and np.linalg.norm(Rs[k] - M) < 0.05
         fr = front_fractions(sc.lines, w0, Rs, np.stack([p.t for p in poses]))
-        assert fr[0] == 1.0 and rotation_error_deg(sc.pose.R, poses[0].R) < 5
+        assert fr[0] == 1.0 and fr[k] < 0.5 and rotation_error_deg(sc.pose.R, poses[0].R) < 5
 
 
 def test_planar_results_do_not_depend_on_the_world_frame():

@@ -136,10 +136,7 @@ def usable_slices(obs: Observations) -> NDArray[np.bool_]:
     events spread along the line by ``sqrt(l2)`` and across it by ``sqrt(l1)``: a slice is usable when
     ``l2 > MIN_ELONGATION^2 l1`` and ``l2 > 1e-12 l3`` (not a point). Its normal is otherwise arbitrary.
     """
-    h = obs.event_bearing / np.linalg.norm(obs.event_bearing, axis=1, keepdims=True)
-    H = np.zeros((obs.n_slices, 9))
-    np.add.at(H, obs.event_slice, (h[:, :, None] * h[:, None, :]).reshape(-1, 9))
-    w = np.linalg.eigvalsh(H.reshape(-1, 3, 3))
+    w = _kernels.slice_spread(obs.event_slice, obs.event_bearing, obs.n_slices)
     return (w[:, 1] > MIN_ELONGATION**2 * np.maximum(w[:, 0], 0.0)) & (w[:, 1] > 1e-12 * w[:, 2])
 
 

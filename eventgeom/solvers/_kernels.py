@@ -28,7 +28,7 @@ from numba.extending import get_cython_function_address
 __all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3",
            "pose_scores", "translations", "conditioning_frame", "abs_lin_solve",
            "pol_candidates", "pol_slice_arrays", "pose_residuals_jacobian",
-           "velocity_residuals_jacobian"]
+           "velocity_residuals_jacobian", "slice_spread", "plane_fit", "direction_planes"]
 
 
 def jit(fn: Callable) -> Callable:
@@ -443,6 +443,96 @@ def conditioning_frame(D, Mo, lines):  # pragma: no cover - compiled
         x2 = q0 * u[1] - q1 * u[0]
         acc += x0 * x0 + x1 * x1 + x2 * x2
     return cpt, np.sqrt(acc / L)
+
+
+@jit
+def slice_spread(es, h, S):  # pragma: no cover - compiled
+    """Eigenvalues (S, 3), ascending, of each slice's scatter ``sum h h'`` of its unit bearings."""
+    H = np.zeros((S, 3, 3))
+    for e in range(es.shape[0]):
+        s = es[e]
+        nrm = np.sqrt(h[e, 0] * h[e, 0] + h[e, 1] * h[e, 1] + h[e, 2] * h[e, 2])
+        for i in range(3):
+            for j in range(3):
+                H[s, i, j] += h[e, i] * h[e, j] / (nrm * nrm)
+    out = np.empty((S, 3))
+    for s in range(S):
+        out[s] = eigh3(H[s])[0]
+    return out
+
+
+@jit
+def plane_fit(D, Mo, lines):  # pragma: no cover - compiled
+    """Best-fit plane of the lines ``lines`` (see ``eventgeom.solvers._planar.Plane``).
+
+    Points: each line's point closest to the lines' least-squares meeting point; the plane's normal is
+    the smallest eigenvector of ``sum (q - q_c)(q - q_c)' / s^2 + sum d d'`` (``s``: RMS distance of the
+    points from their centroid ``q_c``). Returns ``(normal, offset, q_c, s, planarity,
+    direction_planarity, direction_normal)`` with the planarities ``sqrt(smallest eigenvalue / rows)``.
+    """
+    c0, _ = conditioning_frame(D, Mo, lines)
+    L = lines.shape[0]
+    q = np.empty((L, 3))
+    u = np.empty((L, 3))
+    qc = np.zeros(3)
+    for j in range(L):
+        d, m = D[lines[j]], Mo[lines[j]]
+        dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        nd = np.sqrt(dd)
+        p0 = (d[1] * m[2] - d[2] * m[1]) / dd  # closest point to the origin
+        p1 = (d[2] * m[0] - d[0] * m[2]) / dd
+        p2 = (d[0] * m[1] - d[1] * m[0]) / dd
+        for i in range(3):
+            u[j, i] = d[i] / nd
+        lam = (c0[0] - p0) * u[j, 0] + (c0[1] - p1) * u[j, 1] + (c0[2] - p2) * u[j, 2]
+        q[j, 0], q[j, 1], q[j, 2] = p0 + lam * u[j, 0], p1 + lam * u[j, 1], p2 + lam * u[j, 2]
+        for i in range(3):
+            qc[i] += q[j, i] / L
+    acc = 0.0
+    for j in range(L):
+        for i in range(3):
+            acc += (q[j, i] - qc[i]) ** 2
+    s = max(np.sqrt(acc / L), 1e-300)
+    A = np.zeros((3, 3))
+    Ad = np.zeros((3, 3))
+    for j in range(L):
+        for a in range(3):
+            for b in range(3):
+                Ad[a, b] += u[j, a] * u[j, b]
+                A[a, b] += (q[j, a] - qc[a]) * (q[j, b] - qc[b]) / (s * s)
+    for a in range(3):
+        for b in range(3):
+            A[a, b] += Ad[a, b]
+    w, V = eigh3(A)
+    wd, Vd = eigh3(Ad)
+    N = V[:, 0].copy()
+    off = N[0] * qc[0] + N[1] * qc[1] + N[2] * qc[2]
+    return (N, off, qc, s, np.sqrt(max(w[0], 0.0) / (2 * L)), np.sqrt(max(wd[0], 0.0) / L) if L >= 3 else 0.0,
+            Vd[:, 0].copy())
+
+
+@jit
+def direction_planes(d):  # pragma: no cover - compiled
+    """Per instance of ``d`` (B, S, 3; zero rows pad): the normal (B, 3) of the best-fit plane of the unit
+    directions and their RMS sine off it (B,)."""
+    B, S = d.shape[0], d.shape[1]
+    N = np.zeros((B, 3))
+    rms = np.zeros(B)
+    for b in range(B):
+        A = np.zeros((3, 3))
+        cnt = 0
+        for s in range(S):
+            nrm2 = d[b, s, 0] ** 2 + d[b, s, 1] ** 2 + d[b, s, 2] ** 2
+            if nrm2 == 0.0:
+                continue
+            cnt += 1
+            for i in range(3):
+                for j in range(3):
+                    A[i, j] += d[b, s, i] * d[b, s, j] / nrm2
+        w, V = eigh3(A)
+        N[b] = V[:, 0]
+        rms[b] = np.sqrt(max(w[0], 0.0) / max(cnt, 1))
+    return N, rms
 
 
 _W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

@@ -11,7 +11,7 @@ gives ``R`` and ``t`` up to the sign of its scale: the two signs are ``R`` and i
 with every event behind it. Both are returned; cheirality ranks them.
 
 The mirror is also why the orthogonality cost of ``abs_pol`` cannot tell the two apart when the line
-*directions* are coplanar (:func:`mirror_axis`): the polynomial solvers carry both.
+*directions* are coplanar: the polynomial solvers carry both (``_kernels.direction_planes``).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from ..lines import Lines3D
 from ..observations import Observations
 
-__all__ = ["PLANAR_TOL", "MIRROR_TOL", "Plane", "fit_plane", "mirror_axis", "mirrored", "planar_pose",
+__all__ = ["PLANAR_TOL", "MIRROR_TOL", "Plane", "fit_plane", "mirrored", "planar_pose",
            "MIN_LINES_PLANAR", "PLANAR_SEED_TOL",
            "MIRROR_TOL_MINIMAL"]
 
@@ -60,7 +60,7 @@ class Plane:
         RMS distance of the lines from ``center`` (world units).
     planarity : float
         RMS of the lines' off-plane distances over ``extent`` and of their direction sines
-        (0: exactly coplanar).
+        (0: exactly coplanar; resolved to about 1e-8, the square root of rounding).
     direction_planarity : float
         RMS sine of the directions off the plane of the directions alone (its own normal
         :attr:`direction_normal`; 0: all directions coplanar, e.g. lines on parallel planes).
@@ -87,38 +87,11 @@ def _closest_points(d: Array, m: Array, c: Array) -> Array:
 
 
 def fit_plane(lines: Lines3D, idx: NDArray[np.int64]) -> Plane:
-    """Best-fit plane of the lines ``idx`` (see :class:`Plane`)."""
-    d = lines.d[idx]
-    nd = np.linalg.norm(d, axis=1, keepdims=True)
-    d, m = d / nd, lines.m[idx] / nd
-    p0 = np.cross(d, m)
-    # least-squares meeting point of the lines (pseudo-inverse: parallel lines leave a direction free)
-    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
-    A, b = P.sum(0), np.einsum("lij,lj->i", P, p0)
-    w, V = np.linalg.eigh(A)
-    wi = np.where(w > 1e-12 * w[-1], 1.0 / np.where(w > 0, w, 1.0), 0.0)
-    c0 = V @ (wi * (V.T @ b))
-    q = _closest_points(d, m, c0)
-    qc = q.mean(axis=0)
-    s = max(float(np.sqrt(np.mean(np.sum((q - qc) ** 2, axis=1)))), 1e-300)
-    M = np.concatenate([(q - qc) / s, d])
-    _, sv, Vt = np.linalg.svd(M, full_matrices=False)
-    N = Vt[-1]
-    off = float(N @ qc)
-    _, svd, Vd = np.linalg.svd(d, full_matrices=False)
-    return Plane(N, off, qc, s, float(sv[-1] / np.sqrt(M.shape[0])),
-                 float(svd[-1] / np.sqrt(d.shape[0])) if d.shape[0] >= 3 else 0.0, Vd[-1])
+    """Best-fit plane of the lines ``idx`` (see :class:`Plane`; compiled: ``_kernels.plane_fit``)."""
+    from ._common import _kernels
 
-
-def mirror_axis(d: Array) -> tuple[Array, float]:
-    """Unit normal ``N`` of the best-fit plane of the directions ``d`` (L, 3) and their RMS sine
-    off it: when it is small, ``R`` and ``R Rot_N(180 deg)`` give (nearly) the same orthogonality
-    residuals ``n . R d``."""
-    dn = d / np.linalg.norm(d, axis=1, keepdims=True)
-    _, sv, Vt = np.linalg.svd(dn, full_matrices=False)
-    if sv.shape[0] < 3:
-        return Vt[-1] if Vt.shape[0] == 3 else np.cross(dn[0], [1.0, 0.0, 0.0]), 0.0
-    return Vt[-1], float(sv[-1] / np.sqrt(dn.shape[0]))
+    N, off, qc, s, pl, dpl, dn = _kernels.plane_fit(lines.d, lines.m, np.ascontiguousarray(idx, dtype=np.int64))
+    return Plane(N, float(off), qc, float(s), float(pl), float(dpl), dn)
 
 
 def mirrored(Rs: Array, N: Array) -> Array:

@@ -42,7 +42,7 @@ from ._common import (
     usable_slices,
 )
 from ._planar import MIRROR_TOL, MIRROR_TOL_MINIMAL
-from ._verdict import fit_noise, pose_verdict
+from ._verdict import pose_verdict
 
 __all__ = ["abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult"]
 
@@ -245,12 +245,8 @@ def _mirror_axes(d: Array, tol: float = 0.1) -> tuple[Array, NDArray[np.bool_]]:
     (B, S, 3; zero rows pad) and whether they lie within ``tol`` (RMS sine) of it:
     then ``R`` and ``R Rot_N(180 deg)`` have (nearly) the same orthogonality residuals and both are
     candidates (the mirror pose of a planar map, :mod:`eventgeom.solvers._planar`)."""
-    nrm = np.linalg.norm(d, axis=-1, keepdims=True)
-    dn = d / np.where(nrm > 0, nrm, 1.0)
-    _, sv, Vt = np.linalg.svd(dn, full_matrices=False)
-    count = np.maximum(np.count_nonzero(nrm[..., 0] > 0, axis=-1), 1)
-    rms = sv[:, -1] / np.sqrt(count) if sv.shape[-1] == 3 else np.zeros(len(d))
-    return np.ascontiguousarray(Vt[:, -1]), rms <= tol
+    N, rms = _kernels.direction_planes(np.ascontiguousarray(d, dtype=float))
+    return N, rms <= tol
 
 
 # ---------------------------------------------------------------------------- checks
@@ -280,10 +276,11 @@ def _check_common(lines: Any, obs: Any, solver: str, imag_tol: float, polish_ste
         raise ValueError(f"{solver}: polish_steps must be an integer >= 0, found {polish_steps!r}")
 
 
-def _checked(lines: Lines3D, obs: Observations, run: Any, w: float) -> BatchResult:
+def _checked(lines: Lines3D, obs: Observations, run: Any, w: float, sig2: float) -> BatchResult:
     """``run(False)``, and ``run(True)`` (the second pass in every frame) when its best candidate fails
     cheirality or its cost is implausible for the event noise of the plane fits
-    (> :data:`COST_REDO` x ``sigma^2`` per event): the main frame can lose the right root."""
+    ``sig2`` (> :data:`COST_REDO` x ``sigma^2`` per event; negative: unknown): the main frame can lose
+    the right root."""
     res = run(False)
     if res.second_pass[0]:
         return res
@@ -292,8 +289,7 @@ def _checked(lines: Lines3D, obs: Observations, run: Any, w: float) -> BatchResu
         return run(True)
     cost, front = pose_scores(lines, obs, res.R[0, :k], res.t[0, :k], w)
     best = int(cheirality_order(cost, front)[0])
-    s2, dof = fit_noise(obs)
-    implausible = dof > 0 and cost[best] > COST_REDO * max(s2, SIGMA2_FLOOR) * obs.n_events
+    implausible = sig2 >= 0 and cost[best] > COST_REDO * max(sig2, SIGMA2_FLOOR) * obs.n_events
     if front[best] < MIN_FRONT or implausible:
         return run(True)
     return res
@@ -415,7 +411,7 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
                        imag_tol=imag_tol, polish_steps=polish_steps, W=W[None], weighted=weighted,
                        sig2=_sigma2(fres, fdof)[None], force=force)
 
-    res = _checked(lines, obs, run, orth_weight)
+    res = _checked(lines, obs, run, orth_weight, float(_sigma2(fres, fdof)) if np.any(fdof > 0) else -1.0)
     return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol", {"dropped_slices": dropped})
 
 
@@ -459,14 +455,14 @@ def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, ret
     if bad.size:
         raise DegenerateError(f"abs_pol_minimal: the events of slice(s) {bad.tolist()} do not determine an "
                               "event plane (all at one point, or a line through the camera centre)")
-    d, m, n, G, _, _, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
+    d, m, n, G, _, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
     _check_geometry(sv_d, sv_n, fdof, "abs_pol_minimal")
 
     def run(force: bool) -> BatchResult:
         return _engine("abs_pol_minimal", d[None], m[None], n[None], G[None], w=orth_weight,
                        frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps, force=force)
 
-    res = _checked(lines, obs, run, orth_weight)
+    res = _checked(lines, obs, run, orth_weight, float(_sigma2(fres, fdof)) if np.any(fdof > 0) else -1.0)
     return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol_minimal", {"dropped_slices": 0})
 
 
