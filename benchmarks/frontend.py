@@ -9,8 +9,10 @@ segments) seen by a 640 x 480, f = 500 camera with radial distortion along a ran
   second pass on the refitted lines);
 * ``process_window`` (association + slices + robust event planes + Observations), both cases.
 
-Targets: association >= 10 M events/s, whole front-end >= 2 M events/s. A first run loads (or
-compiles, once per machine) the numba loops and is not counted.
+A reference line times a compiled loop doing one pixel-table lookup per event (the floor of any
+per-event pass; it shows how loaded the machine is). Targets: association >= 10 M events/s,
+whole front-end >= 2 M events/s. A first run loads (or compiles, once per machine) the numba
+loops and is not counted.
 
 Usage::
 
@@ -28,9 +30,18 @@ import numpy as np
 from eventgeom import PinholeCamera, Pose, frontend
 from eventgeom.geometry import skew, so3_exp
 from eventgeom.simulate import event_stream, random_line_map, random_trajectory
+from eventgeom.solvers._kernels import jit
 
 CAM = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
 TARGETS = {"associate": 10e6, "process_window": 2e6}
+
+
+@jit
+def _lookup_loop(x, y, tab, width):  # pragma: no cover - compiled
+    acc = 0.0
+    for e in range(x.shape[0]):
+        acc += tab[y[e] * width + x[e], 0]
+    return acc
 
 
 def _median_rate(fn, n: int, repeat: int) -> float:
@@ -76,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
                  partial(frontend.process_window, ev, CAM, m, pred, vel, t0=tm, covariance=cov)]
         rates = [_median_rate(c, n, args.repeat) for c in calls]
         print(f"{kind:<8}{n:>9}" + "".join(f"{r / 1e6:>{w}.2f}" for r, w in zip(rates, (13, 12, 13, 12))))
+        tab = frontend.pixel_table(CAM).uv
+        ref = _median_rate(partial(_lookup_loop, ev.x, ev.y, tab, CAM.width), n, args.repeat)
+        print(f"{'':<8}{'':>9}  (reference: one compiled pixel-table lookup per event, {ref / 1e6:.0f} M events/s)")
     return 0
 
 
