@@ -6,10 +6,11 @@ refine=True)`` then ``vel_opt`` at that pose), ``joint`` (:func:`refine_pose_vel
 ``vel_lin``), ``joint_offsets`` (the same with ``time_offsets=True``), ``floor`` (joint LM from the
 truth), ``floor_offsets``. Prints median / 90th percentile errors and median time per call.
 
-Consistency (``--nees-trials``, default 500): protocol scenes at 0.5 / 1 / 2 px with exact times (and
-at 1 px with 1 ms jitter): mean NEES of the pose (``refine_pose`` on window 0, distances only,
-:func:`pose_covariance`), the velocity (``vel_opt`` at the true pose, :func:`velocity_covariance`) and
-the joint estimate (12), against the 95 % chi-square band of the mean.
+Consistency (``--nees-trials``, default 500): protocol scenes at 0.5 / 1 / 2 px with exact times (and at
+1 px with 1 ms jitter, also with ``time_offsets`` and ``time_sigma``): mean NEES of the pose
+(``refine_pose`` on window 0, distances only, :func:`pose_covariance`), the velocity (``vel_opt`` at the
+true pose, :func:`velocity_covariance`) and the joint estimate (12), against the 95 % chi-square band
+of the mean. ``--jitter-only``: the 1 ms level alone.
 
 ``--out DIR`` writes ``joint_accuracy.csv``, ``joint_nees.csv`` and the two figures.
 """
@@ -57,10 +58,13 @@ def accuracy(n: int, seed: int = 0) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def consistency(n: int, seed: int = 1) -> pd.DataFrame:
+LEVELS = ((0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (1.0, 1e-3))
+
+
+def consistency(n: int, seed: int = 1, levels=LEVELS) -> pd.DataFrame:
     rows = []
     proto = {k: v for k, v in REFERENCE_PROTOCOL.items() if k not in ("pixel_noise", "time_noise")}
-    for px, tn in ((0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (1.0, 1e-3)):
+    for px, tn in levels:
         for i in range(n):
             sc = reference_scene(np.random.default_rng([seed, int(10 * px), int(tn * 1e4), i]), pixel_noise=px,
                                  time_noise=tn, **proto)
@@ -75,10 +79,12 @@ def consistency(n: int, seed: int = 1) -> pd.DataFrame:
             pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True)
             rows.append(dict(base, estimate="joint", dof=12,
                              nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
-            if tn > 0:
-                pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True, time_offsets=True)
-                rows.append(dict(base, estimate="joint_offsets", dof=12,
-                                 nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
+            if tn > 0:  # offsets; the window-time noise propagated into the covariance (time_sigma)
+                for name, kw in (("joint_offsets", dict(time_offsets=True)), ("joint_time_sigma", dict(time_sigma=tn)),
+                                 ("joint_offsets_time_sigma", dict(time_offsets=True, time_sigma=tn))):
+                    pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True, **kw)
+                    rows.append(dict(base, estimate=name, dof=12,
+                                     nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
     return pd.DataFrame(rows)
 
 
@@ -87,6 +93,7 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=200)
     ap.add_argument("--nees-trials", type=int, default=500)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--jitter-only", action="store_true", help="NEES at 1 px with 1 ms window-time noise only")
     a = ap.parse_args()
     refine_pose_velocity(*(lambda s: (s.lines, s.obs, s.pose, s.velocity))(
         reference_scene(np.random.default_rng(0), **REFERENCE_PROTOCOL)))  # compile / load the kernels
@@ -96,7 +103,7 @@ def main() -> None:
         cells = [f"{k} {g[k].median():.4g} ({g[k].quantile(0.9):.4g})" for k in ("rot_deg", "trans_pct", "omega_pct",
                                                                                   "v_pct")]
         print(f"  {m:14s} " + "  ".join(cells) + f"  time {1e3 * g['seconds'].median():.1f} ms")
-    nd = consistency(a.nees_trials)
+    nd = consistency(a.nees_trials, levels=LEVELS[3:] if a.jitter_only else LEVELS)
     print(f"NEES, {a.nees_trials} trials per row: mean [95 % band of the mean]")
     for (px, tn, est), g in nd.groupby(["noise_px", "time_noise_ms", "estimate"], sort=False):
         k, n = int(g["dof"].iloc[0]), len(g)

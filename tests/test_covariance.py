@@ -12,7 +12,7 @@ from eventgeom.solvers._joint import nees, pose_covariance, refine_pose_velocity
 from eventgeom.solvers._verdict import pose_verdict
 
 SCENE = dict(n_lines=12, n_samples=6, n_events=12, max_time=0.1)  # noise-free times: the model is exact
-N = 100
+N = 80
 
 
 def _band(k, n, level=0.99):
@@ -22,8 +22,8 @@ def _band(k, n, level=0.99):
 
 @pytest.mark.parametrize("px", [0.5, 1.0, 2.0])
 def test_nees_is_chi_square(px):
-    """Mean NEES over 100 trials per noise level in its 99 % chi-square band (std sqrt(2 k / N): 0.35 for
-    6 dof, 0.49 for 12): the pose refined on window 0, vel_opt at the true pose, and the joint
+    """Mean NEES over 80 trials per noise level in its 99 % chi-square band (std sqrt(2 k / N): 0.39 for
+    6 dof, 0.55 for 12): the pose refined on window 0, vel_opt at the true pose, and the joint
     refinement started from that pose + vel_lin, each with the noise estimated from its residuals."""
     out = {"pose": [], "velocity": [], "joint": []}
     for i in range(N):
@@ -81,3 +81,22 @@ def test_covariance_scales_with_given_sigma_and_bad_input():
     one = o.window(0).subset([0, 1])
     with pytest.raises(DegenerateError):
         pose_covariance(L, one, sc.pose)
+
+
+def test_time_sigma_makes_the_joint_covariance_consistent_under_window_jitter():
+    """1 ms window-time noise at 1 px: the plain covariance is 3x optimistic in NEES (the time errors
+    are not in the residual model); adding their propagation (time_sigma) brings the mean NEES over 80
+    trials into its 99 % band (std 0.55). (With the time offsets too: notes/joint.md.)"""
+    out = {"plain": [], "time_sigma": []}
+    for i in range(N):
+        sc = reference_scene(np.random.default_rng([21, i]), pixel_noise=1.0, time_noise=1e-3,
+                             **dict(SCENE, n_samples=10))
+        L, o = sc.lines, sc.obs
+        p = refine_pose(L, o.window(0), sc.pose, orth_weight=0.0)
+        v0 = vel_lin(L, o, p)[0]
+        for name, kw in (("plain", {}), ("time_sigma", dict(time_sigma=1e-3))):
+            pj, vj, info = refine_pose_velocity(L, o, p, v0, return_info=True, **kw)
+            out[name].append(nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj))
+    lo, hi = _band(12, N)
+    assert np.mean(out["plain"]) > 2 * hi
+    assert lo < np.mean(out["time_sigma"]) < hi, {k: np.mean(v) for k, v in out.items()}

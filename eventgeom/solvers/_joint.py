@@ -100,7 +100,8 @@ def _check_positive(name: str, val: Any, allow_none: bool = True) -> float | Non
 def refine_pose_velocity(lines: Lines3D, obs: Observations, pose: Pose, velocity: Velocity, *,
                          t0: float | None = None, loss: str = "linear", loss_scale_px: float = 2.0,
                          focal: float | None = None, orth_weight: float = 0.0, time_offsets: bool = False,
-                         sigma_px: float | None = None, max_nfev: int = 100, return_info: bool = False) -> Any:
+                         sigma_px: float | None = None, time_sigma: float | None = None, max_nfev: int = 100,
+                         return_info: bool = False) -> Any:
     """Refine the pose at ``t0`` and the velocity together on every event at its own timestamp.
 
     One least-squares problem in 12 parameters ``(delta, t, omega, v)`` (module docstring), plus one
@@ -139,6 +140,10 @@ def refine_pose_velocity(lines: Lines3D, obs: Observations, pose: Pose, velocity
         size (needs 3 or more windows; ignored below).
     sigma_px : float, optional
         Known event noise (pixels) for the covariance; default estimated from the residuals.
+    time_sigma : float, optional
+        Standard deviation (seconds) of each window's stored time, independent across windows: its
+        effect through the estimator, ``time_sigma^2 K C C' K'`` (``K = (J'J)^-1 J'``, ``C`` the
+        residuals' derivatives in each window's time), is added to the covariance. Default: times exact.
     max_nfev : int
         Evaluation budget of the optimiser.
     return_info : bool
@@ -180,6 +185,8 @@ def refine_pose_velocity(lines: Lines3D, obs: Observations, pose: Pose, velocity
     if focal_f is None and (loss != "linear" or sig_px is not None):
         raise ValueError("refine_pose_velocity: focal (pixels) is required with a robust loss or sigma_px, "
                          "found None")
+    if time_sigma is not None and not (np.isfinite(float(time_sigma)) and float(time_sigma) >= 0):
+        raise ValueError(f"refine_pose_velocity: time_sigma must be finite and >= 0 (seconds), found {time_sigma!r}")
     w = float(orth_weight)
     if not (np.isfinite(w) and w >= 0):
         raise ValueError(f"refine_pose_velocity: orth_weight must be finite and >= 0, found {orth_weight!r}")
@@ -200,14 +207,14 @@ def refine_pose_velocity(lines: Lines3D, obs: Observations, pose: Pose, velocity
     R0 = np.ascontiguousarray(pose.R)
     cache: dict[bytes, tuple[Array, Array]] = {}
 
-    def state(x: Array) -> tuple[Array, Array]:
+    def state(x: Array) -> tuple[Array, Array, Array]:
         key = x.tobytes()
         if key not in cache:  # fun and jac are evaluated at the same x: one compiled call for both
             cache.clear()
             off = np.ascontiguousarray(P @ x[12:])
             r, J12, dT = kern(*args, off, R0, np.ascontiguousarray(x[:12]), w)
             J = np.concatenate([J12, dT[:, None] * Prow], axis=1) if n_off else J12
-            cache[key] = (r, J)
+            cache[key] = (r, J, dT)
         return cache[key]
 
     def fun(x: Array) -> Array:
@@ -237,10 +244,20 @@ def refine_pose_velocity(lines: Lines3D, obs: Observations, pose: Pose, velocity
     xc = np.concatenate([np.zeros(3), x[3:]])  # the perturbation about the result itself
     R0 = np.ascontiguousarray(pose_out.R)
     cache.clear()
-    r, J = state(xc)
-    r, J = r[:E], J[:E]
+    r, J, dT = state(xc)
+    r, J, dT = r[:E], J[:E], dT[:E]
     wt = _robust_weights(r, loss, f_scale)
     info = _joint_info(lines, obs, pose_out, vel_out, t0, r, J, wt, P @ x[12:], sig_px, focal_f)
+    if time_sigma is not None:  # window-time noise propagated through the estimator, added to the covariance
+        ts = float(time_sigma)
+        Jw = J * np.sqrt(wt)[:, None]
+        inv = _inv_psd(Jw.T @ Jw)
+        if inv is not None:
+            _, win = np.unique(obs.slice_window[obs.event_slice], return_inverse=True)
+            M = np.zeros((J.shape[1], win.max() + 1))
+            np.add.at(M.T, win, Jw * (np.sqrt(wt) * dT)[:, None])  # J' diag(dT) onehot, (p, W)
+            G = (inv @ M)[:12]
+            info.detail["covariance"] = info.detail["covariance"] + ts**2 * (G @ G.T)
     detail = {**info.detail, "nfev": nfev, "loss": loss}
     wins = obs.windows
     offs = np.zeros(len(wins))
