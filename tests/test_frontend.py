@@ -83,6 +83,15 @@ def test_association_from_a_perturbed_prediction_with_its_covariance():
         pred = Pose(Q @ pose.R, Q @ pose.t + d[3:])
         a = frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID, covariance=cov)
         tot += _scores(a, s)
+        if seed == SCENES[0][0]:  # a 12x12 covariance with a zero velocity block gates as the 6x6 one
+            cov12 = np.zeros((12, 12))
+            cov12[:6, :6] = cov
+            g6 = frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID, covariance=cov, refine=False).gate
+            g12 = frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID, covariance=cov12, refine=False).gate
+            assert np.allclose(g6, g12, rtol=1e-6) and np.all(g6 > 3.0)
+            cov12[6:, 6:] = np.eye(6) * 0.1 ** 2  # uncertain velocity: wider gates away from t0
+            assert np.all(frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID, covariance=cov12,
+                                             refine=False).gate >= g6 - 1e-9)
         tot_narrow += _scores(frontend.associate(s.events, CAM, m, pred, vel, t0=T_MID), s)
     precision, recall = tot[0] / tot[1], tot[0] / tot[2]
     # as at the true pose: the second pass re-associates on the refitted lines with the narrow gate
