@@ -55,7 +55,7 @@ def joint_vs_independent_figure(df: Any) -> Figure:
         ax.set_ylabel(label)
         ax.grid(True, axis="y", which="major", alpha=0.3)
     handles = [axes[0].plot([], [], "s", color=JOINT_METHODS.get(m, ("#bbbbbb", m))[0])[0] for m in methods]
-    fig.legend(handles, [JOINT_METHODS.get(m, ("", m))[1] for m in methods], loc="outside upper center",
+    fig.legend(handles, [JOINT_METHODS.get(m, ("", m))[1] for m in methods], loc="outside lower center",
                ncol=len(methods), fontsize=8, frameon=False)
     n = df.loc[df["method"] == methods[0]].shape[0] if methods else 0
     fig.suptitle(f"Independent vs joint pose-velocity estimates ({n} trials; dashed: the floor's median)",
@@ -87,13 +87,14 @@ def nees_figure(df: Any, bins: int = 40) -> Figure:
         sub_mask = (df["estimate"] == est).to_numpy()
         k = int(df.loc[sub_mask, "dof"].iloc[0])
         edges = np.linspace(0.0, 4.0 * k, bins + 1)
-        for px, t in levels:
+        for j, (px, t) in enumerate(levels):  # one colour per noise level across the panels
             m = sub_mask & (df["noise_px"].to_numpy() == px) & (np.asarray(tn) == t)
             vals = df.loc[m, "nees"].to_numpy(float)
             if vals.size == 0:
                 continue
             lab = f"{px:g} px" + (f", {t:g} ms" if t else "") + f" (mean {vals.mean():.1f})"
-            ax.hist(np.clip(vals, 0.0, edges[-1]), bins=edges, density=True, histtype="step", lw=1.2, label=lab)
+            ax.hist(np.clip(vals, 0.0, edges[-1]), bins=edges, density=True, histtype="step", lw=1.2, label=lab,
+                    color=f"C{j}")
         xs = np.linspace(0.0, edges[-1], 200)
         ax.plot(xs, chi2.pdf(xs, k), "k--", lw=1, label=f"chi-square({k})")
         ax.set_title(f"{est} ({k} dof)", fontsize=10)
