@@ -98,8 +98,9 @@ def main() -> None:
     refine_pose_velocity(*(lambda s: (s.lines, s.obs, s.pose, s.velocity))(
         reference_scene(np.random.default_rng(0), **REFERENCE_PROTOCOL)))  # compile / load the kernels
     df = accuracy(a.trials)
-    print(f"accuracy, {a.trials} protocol trials: median (90th percentile)")
-    for m, g in df.groupby("method", sort=False):
+    if a.trials:
+        print(f"accuracy, {a.trials} protocol trials: median (90th percentile)")
+    for m, g in df.groupby("method", sort=False) if a.trials else ():
         cells = [f"{k} {g[k].median():.4g} ({g[k].quantile(0.9):.4g})" for k in ("rot_deg", "trans_pct", "omega_pct",
                                                                                   "v_pct")]
         print(f"  {m:14s} " + "  ".join(cells) + f"  time {1e3 * g['seconds'].median():.1f} ms")
@@ -114,9 +115,10 @@ def main() -> None:
         from eventgeom.experiments.joint import joint_vs_independent_figure, nees_figure
 
         a.out.mkdir(parents=True, exist_ok=True)
-        df.to_csv(a.out / "joint_accuracy.csv", index=False)
         nd.to_csv(a.out / "joint_nees.csv", index=False)
-        joint_vs_independent_figure(df).savefig(a.out / "joint_vs_independent.png", dpi=110)
+        if a.trials:
+            df.to_csv(a.out / "joint_accuracy.csv", index=False)
+            joint_vs_independent_figure(df).savefig(a.out / "joint_vs_independent.png", dpi=110)
         nees_figure(nd).savefig(a.out / "joint_nees.png", dpi=110)
 
 
