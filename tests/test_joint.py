@@ -170,3 +170,13 @@ def test_figures_return_figures():
     assert isinstance(fig, Figure) and len(fig.axes) == 3
     with pytest.raises(ValueError, match="nees"):
         nees_figure(nd.drop(columns="nees"))
+
+
+def test_undetermined_velocity_is_not_reliable():
+    """4 lines, 3 windows within 10 ms at 1 px: the velocity's 1-sigma is most of its size (measured 85 %),
+    far beyond the verdict's 10 %."""
+    sc = reference_scene(np.random.default_rng(9), n_lines=4, n_samples=3, n_events=5, max_time=0.01,
+                         pixel_noise=1.0)
+    _, _, info = refine_pose_velocity(sc.lines, sc.obs, sc.pose, sc.velocity, return_info=True)
+    assert not info.reliable and info.detail["rel_std"] > 0.3
+    assert any(r.startswith("uncertainty") for r in info.reasons)
