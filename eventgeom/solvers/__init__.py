@@ -15,10 +15,12 @@ solver                      unknowns                      solutions     true min
 Pose solvers treat all slices of ``obs`` as one instant (pass ``obs.window(k)``); velocity solvers
 take all windows and the pose at ``t0`` (``obs.t0`` or ``t0=``). Below its minimum a solver raises
 :class:`~eventgeom.DegenerateError`. ``return_info=True`` adds a :class:`SolveInfo` with the
-``reliable`` verdict and its ``reasons``.
+``reliable`` verdict and its ``reasons``. :func:`refine_pose_velocity` refines the pose at ``t0`` and
+the velocity together on every event at its own time, with a 12 x 12 covariance.
 """
 
 from ._common import SolveInfo, kernels_cached, pose_cost, rank_poses, refine_pose, translation_lsq
+from ._joint import nees, pose_covariance, refine_pose_velocity, velocity_covariance
 from ._loader import KernelLoadError
 from .abs_lin import abs_lin
 from .abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch, stack_problems
@@ -28,4 +30,5 @@ from .vel_opt import vel_opt
 __all__ = ["abs_lin", "abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult",
            "stack_problems",
            "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose", "translation_lsq",
-           "kernels_cached", "KernelLoadError"]
+           "kernels_cached", "KernelLoadError", "refine_pose_velocity", "pose_covariance", "velocity_covariance",
+           "nees"]

@@ -29,6 +29,7 @@ from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import (
+    MIN_ELONGATION,
     MIN_FRONT,
     ORTH_WEIGHT,
     SolveInfo,
@@ -36,10 +37,8 @@ from ._common import (
     check_problem,
     cheirality_order,
     drop_unusable,
-    front_fractions,
     pose_scores,
     refine_pose,
-    usable_slices,
 )
 from ._planar import MIRROR_TOL, MIRROR_TOL_MINIMAL
 from ._verdict import pose_verdict
@@ -240,6 +239,13 @@ def _engine(core_name: str, d: Array, m: Array, n: Array, G: Array, *, w: float,
     return out
 
 
+def _usable(G: Array) -> NDArray[np.bool_]:
+    """:func:`~._common.usable_slices` from the scatter roots ``G`` (S, 3, 3) of :func:`_slice_arrays`:
+    ``|G_s,i|^2`` are the scatter's eigenvalues, ascending."""
+    lam = np.sum(G * G, axis=2)
+    return (lam[:, 1] > MIN_ELONGATION**2 * lam[:, 0]) & (lam[:, 1] > 1e-12 * lam[:, 2])
+
+
 def _mirror_axes(d: Array, tol: float = 0.1) -> tuple[Array, NDArray[np.bool_]]:
     """Per instance, the normal ``N`` (B, 3) of the best-fit plane of the slices' directions ``d``
     (B, S, 3; zero rows pad) and whether they lie within ``tol`` (RMS sine) of it:
@@ -276,26 +282,30 @@ def _check_common(lines: Any, obs: Any, solver: str, imag_tol: float, polish_ste
         raise ValueError(f"{solver}: polish_steps must be an integer >= 0, found {polish_steps!r}")
 
 
-def _checked(lines: Lines3D, obs: Observations, run: Any, w: float, sig2: float) -> BatchResult:
+def _checked(lines: Lines3D, obs: Observations, run: Any, w: float, sig2: float) -> tuple[BatchResult, Array]:
     """``run(False)``, and ``run(True)`` (the second pass in every frame) when its best candidate fails
     cheirality or its cost is implausible for the event noise of the plane fits
     ``sig2`` (> :data:`COST_REDO` x ``sigma^2`` per event; negative: unknown): the main frame can lose
-    the right root."""
-    res = run(False)
+    the right root. Returns the result and the front fractions of its valid candidates."""
+
+    def scored(res: BatchResult) -> tuple[BatchResult, Array, Array]:
+        k = int(np.count_nonzero(res.valid[0]))
+        cost, front = pose_scores(lines, obs, res.R[0, :k], res.t[0, :k], w)
+        return res, cost, front
+
+    res, cost, front = scored(run(False))
     if res.second_pass[0]:
-        return res
-    k = int(np.count_nonzero(res.valid[0]))
-    if k == 0:
-        return run(True)
-    cost, front = pose_scores(lines, obs, res.R[0, :k], res.t[0, :k], w)
+        return res, front
+    if cost.size == 0:
+        return scored(run(True))[::2]
     best = int(cheirality_order(cost, front)[0])
     implausible = sig2 >= 0 and cost[best] > COST_REDO * max(sig2, SIGMA2_FLOOR) * obs.n_events
     if front[best] < MIN_FRONT or implausible:
-        return run(True)
-    return res
+        return scored(run(True))[::2]
+    return res, front
 
 
-def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w: float,
+def _finish(lines: Lines3D, obs: Observations, res: BatchResult, front: Array, refine: bool, w: float,
             return_info: bool, solver: str, extra: dict[str, Any]) -> Any:
     valid = res.valid[0]
     k = int(np.count_nonzero(valid))
@@ -303,7 +313,7 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, refine: bool, w
         raise DegenerateError(f"{solver}: no real solution (degenerate input?)")
     Rs, ts, costs, conds = res.R[0, :k], res.t[0, :k], res.cost[0, :k], res.cond[0, :k]
     # cheirality first (events in front of the camera), then the cost (candidates arrive by cost)
-    order = cheirality_order(costs, front_fractions(lines, obs, Rs, ts))
+    order = cheirality_order(costs, front)
     Rs, ts, costs, conds = Rs[order], ts[order], costs[order], conds[order]
     # orthonormal by construction; each pose views its own rows of these fresh arrays
     unchecked = Pose._unchecked
@@ -401,9 +411,12 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
     (ties). Four or more lines in general position determine it.
     """
     _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
-    obs, dropped = drop_unusable(obs, "abs_pol")
-    _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
     d, m, n, G, W, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
+    dropped = int(np.count_nonzero(~_usable(G)))
+    if dropped:  # slices whose events do not determine their plane (usable_slices)
+        obs, _ = drop_unusable(obs, "abs_pol")
+        _check_common(lines, obs, "abs_pol", imag_tol, polish_steps)
+        d, m, n, G, W, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
     _check_geometry(sv_d, sv_n, fdof, "abs_pol")
 
     def run(force: bool) -> BatchResult:
@@ -411,8 +424,8 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
                        imag_tol=imag_tol, polish_steps=polish_steps, W=W[None], weighted=weighted,
                        sig2=_sigma2(fres, fdof)[None], force=force)
 
-    res = _checked(lines, obs, run, orth_weight, float(_sigma2(fres, fdof)) if np.any(fdof > 0) else -1.0)
-    return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol", {"dropped_slices": dropped})
+    res, front = _checked(lines, obs, run, orth_weight, float(_sigma2(fres, fdof)) if np.any(fdof > 0) else -1.0)
+    return _finish(lines, obs, res, front, refine, orth_weight, return_info, "abs_pol", {"dropped_slices": dropped})
 
 
 def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, return_info: bool = False, *,
@@ -451,19 +464,20 @@ def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, ret
     if obs.n_slices != 3 or len(set(obs.slice_line.tolist())) != 3:
         raise DegenerateError("abs_pol_minimal needs exactly 3 slices of 3 distinct lines; found "
                               f"{obs.n_slices} slices of {np.unique(obs.slice_line).size} lines")
-    bad = np.flatnonzero(~usable_slices(obs))
+    d, m, n, G, _, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
+    bad = np.flatnonzero(~_usable(G))
     if bad.size:
         raise DegenerateError(f"abs_pol_minimal: the events of slice(s) {bad.tolist()} do not determine an "
                               "event plane (all at one point, or a line through the camera centre)")
-    d, m, n, G, _, fres, fdof, sv_d, sv_n = _slice_arrays(lines, obs, with_sv=True)
     _check_geometry(sv_d, sv_n, fdof, "abs_pol_minimal")
 
     def run(force: bool) -> BatchResult:
         return _engine("abs_pol_minimal", d[None], m[None], n[None], G[None], w=orth_weight,
                        frames=_frames(rng), imag_tol=imag_tol, polish_steps=polish_steps, force=force)
 
-    res = _checked(lines, obs, run, orth_weight, float(_sigma2(fres, fdof)) if np.any(fdof > 0) else -1.0)
-    return _finish(lines, obs, res, refine, orth_weight, return_info, "abs_pol_minimal", {"dropped_slices": 0})
+    res, front = _checked(lines, obs, run, orth_weight, float(_sigma2(fres, fdof)) if np.any(fdof > 0) else -1.0)
+    return _finish(lines, obs, res, front, refine, orth_weight, return_info, "abs_pol_minimal",
+                   {"dropped_slices": 0})
 
 
 def _batch_arrays(lines: Lines3D, obs: Observations, slices: Any, k: int | None, solver: str
