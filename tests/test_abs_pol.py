@@ -19,7 +19,7 @@ from eventgeom.metrics import geodesic_error_deg, rotation_error_deg, translatio
 from eventgeom.simulate import reference_scene
 from eventgeom.solvers import _common
 
-ap = importlib.import_module("eventgeom.solvers.abs_pol")  # the module (the package may export the function)
+ap = importlib.import_module("eventgeom.solvers._abs_pol")  # the wrapper module
 
 
 def _rot(rng: np.random.Generator, near180: bool) -> np.ndarray:

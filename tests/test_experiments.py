@@ -49,8 +49,7 @@ def test_trial_rows_use_the_reference_metrics() -> None:
     rows = sweeps.run_trial(TINY_SWEEP, 1, 3, methods=["abs_lin_raw", "vel_lin"])
     rng = sweeps.trial_rng(TINY_SWEEP.name, 1, 3)
     scene = reference_scene(rng, **TINY_SWEEP.kwargs(1))
-    from eventgeom.solvers.abs_lin import abs_lin
-    from eventgeom.solvers.vel_lin import vel_lin
+    from eventgeom.solvers import abs_lin, vel_lin
     p = abs_lin(scene.lines, scene.obs.window(0), refine=False)[0]
     v = vel_lin(scene.lines, scene.obs, scene.pose)[0]
     r_pose, r_vel = rows

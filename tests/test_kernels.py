@@ -20,7 +20,7 @@ from eventgeom.solvers import _common, _kernels, abs_lin
 from eventgeom.solvers._gen import abs_pol as gen_abs_pol
 from eventgeom.solvers._gen import abs_pol_minimal as gen_abs_pol_minimal
 
-ap = importlib.import_module("eventgeom.solvers.abs_pol")
+ap = importlib.import_module("eventgeom.solvers._abs_pol")
 
 EPS = np.finfo(float).eps
 

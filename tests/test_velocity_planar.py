@@ -91,7 +91,7 @@ def test_reliable_verdict(solver):
     reference protocol's scene (20 lines, 20 windows, 1 px, 1 ms) vel_opt is reliable in >= 85 % of the
     scenes (measured 97 %) and every unreliable result says why."""
     from eventgeom.simulate import reference_scene
-    from eventgeom.solvers.vel_lin import REL_STD_MAX
+    from eventgeom.solvers._vel_lin import REL_STD_MAX
 
     rng = np.random.default_rng(82)
     bound = 10 if solver is vel_opt else 20

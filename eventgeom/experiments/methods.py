@@ -8,7 +8,6 @@ true or the estimated pose.
 from __future__ import annotations
 
 import functools
-import importlib
 import inspect
 import zlib
 from collections.abc import Callable, Iterable
@@ -26,29 +25,19 @@ class MissingSolver(ImportError):
 
 
 #: Solvers that live in a module of another name.
-_SOLVER_MODULES = {"abs_pol_minimal": "eventgeom.solvers.abs_pol"}
-
-
 def get_solver(name: str) -> Callable[..., Any]:
-    """The solver ``name`` from :mod:`eventgeom.solvers` (package attribute or module of that name).
+    """The solver ``name`` of the registry :data:`eventgeom.solvers.SOLVERS`.
 
     Raises
     ------
     MissingSolver
-        If neither exists.
+        If it is not registered.
     """
-    places = [("eventgeom.solvers", name), (f"eventgeom.solvers.{name}", name)]
-    if name in _SOLVER_MODULES:
-        places.append((_SOLVER_MODULES[name], name))
-    for modname, attr in places:
-        try:
-            mod = importlib.import_module(modname)
-        except ImportError:
-            continue
-        fn = getattr(mod, attr, None)
-        if callable(fn):
-            return fn
-    raise MissingSolver(f"solver {name!r} is not available in eventgeom.solvers")
+    from ..solvers import SOLVERS
+
+    if name not in SOLVERS:
+        raise MissingSolver(f"solver {name!r} is not available in eventgeom.solvers (registered: {sorted(SOLVERS)})")
+    return SOLVERS[name].fn
 
 
 @functools.lru_cache(maxsize=256)

@@ -22,7 +22,7 @@ from ..lines import Lines3D
 from ..observations import Observations
 from ..solvers import vel_opt
 from ..solvers._common import usable_slices
-from ..solvers.vel_lin import check_velocity_problem
+from ..solvers._vel_lin import check_velocity_problem
 from . import _kernels
 from ._ransac import DEFAULT_SEED, RansacOptions, RansacResult, ransac
 

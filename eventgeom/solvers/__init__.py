@@ -19,16 +19,17 @@ take all windows and the pose at ``t0`` (``obs.t0`` or ``t0=``). Below its minim
 the velocity together on every event at its own time, with a 12 x 12 covariance.
 """
 
+from ._abs_lin import abs_lin
+from ._abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch, stack_problems
 from ._common import SolveInfo, kernels_cached, pose_cost, rank_poses, refine_pose, translation_lsq
 from ._joint import nees, pose_covariance, refine_pose_velocity, velocity_covariance
 from ._loader import KernelLoadError
-from .abs_lin import abs_lin
-from .abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch, stack_problems
-from .vel_lin import vel_lin
-from .vel_opt import vel_opt
+from ._registry import SOLVERS, SolverSpec
+from ._vel_lin import vel_lin
+from ._vel_opt import vel_opt
 
 __all__ = ["abs_lin", "abs_pol", "abs_pol_minimal", "abs_pol_batch", "abs_pol_minimal_batch", "BatchResult",
            "stack_problems",
            "vel_lin", "vel_opt", "SolveInfo", "pose_cost", "rank_poses", "refine_pose", "translation_lsq",
            "kernels_cached", "KernelLoadError", "refine_pose_velocity", "pose_covariance", "velocity_covariance",
-           "nees"]
+           "nees", "SOLVERS", "SolverSpec"]

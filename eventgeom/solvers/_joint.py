@@ -25,8 +25,8 @@ from ..geometry import Pose, Velocity, so3_exp, so3_log
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import MIN_FRONT, SolveInfo, _kernels, _residuals_jacobian, check_problem
+from ._vel_lin import check_velocity_problem, velocity_verdict
 from ._verdict import ROTATION_BOUND_DEG, TRANSLATION_BOUND_REL, event_depth
-from .vel_lin import check_velocity_problem, velocity_verdict
 
 __all__ = ["refine_pose_velocity", "pose_covariance", "velocity_covariance", "nees", "LOSSES"]
 

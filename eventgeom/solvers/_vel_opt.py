@@ -27,7 +27,7 @@ from ..geometry import Pose, Velocity
 from ..lines import Lines3D
 from ..observations import Observations
 from ._common import SolveInfo, _kernels  # compiled, imported on first use
-from .vel_lin import check_velocity_problem, vel_lin, velocity_verdict
+from ._vel_lin import check_velocity_problem, vel_lin, velocity_verdict
 
 __all__ = ["vel_opt"]
 
