@@ -112,7 +112,7 @@ def test_read_only_install_caches_per_user(tmp_path):
     assert v["PKG"].startswith(str(site))
     assert v["CACHED_BEFORE"] == "False" and v["CACHED_AFTER"] == "True"
     assert float(v["ERR"]) < 1e-6
-    cached = list((home / ".cache" / "eventgeom" / "numba").rglob("_kernels.abs_lin_solve-*.nbi"))
+    cached = list((home / ".cache" / "eventgeom" / "numba").rglob("pose.abs_lin_solve-*.nbi"))
     assert cached, "no cache in the per-user folder"
     assert not list(site.rglob("*.nbi")), "wrote into the read-only package"
     res = _run(SOLVE, ro, env)

@@ -104,8 +104,8 @@ def cache_location(source_dir: Path = _SOLVERS) -> Path | None:
 def kernels_cached() -> bool:
     """Whether the compiled kernels are in the cache this process uses (else the first solve compiles
     them). Reads the folder only; does not import numba."""
-    folder = cache_location()
-    return folder is not None and folder.is_dir() and any(folder.glob("_kernels.abs_lin_solve-*.nbi"))
+    folder = cache_location(_SOLVERS / "_numba")
+    return folder is not None and folder.is_dir() and any(folder.glob("pose.abs_lin_solve-*.nbi"))
 
 
 def _configure() -> None:
