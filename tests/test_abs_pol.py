@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from scipy.stats import binom
 
-from eventgeom import DegenerateError, Lines3D, Observations, Pose
+from eventgeom import DegenerateError, Lines3D, Observations, Pose, solvers
 from eventgeom.geometry import R_to_cayley, so3_exp
 from eventgeom.metrics import geodesic_error_deg, rotation_error_deg, translation_error_pct
 from eventgeom.simulate import reference_scene
@@ -191,10 +191,10 @@ def test_batch_matches_single() -> None:
     """abs_pol_batch / abs_pol_minimal_batch on concatenated instances == single calls."""
     rng = np.random.default_rng(8)
     probs = [_instance(rng, 7, pixel_noise=0.5, n_events=5) for _ in range(6)]
-    lines_all, big, rows = ap.stack_problems([(lines, obs) for lines, obs, _ in probs])
-    res = ap.abs_pol_batch(lines_all, big, rows)
+    lines_all, big, rows = solvers.stack_problems([(lines, obs) for lines, obs, _ in probs])
+    res = solvers.abs_pol_batch(lines_all, big, rows)
     Rb, tb, cb = res.best()
-    resm = ap.abs_pol_minimal_batch(lines_all, big, rows[:, :3])
+    resm = solvers.abs_pol_minimal_batch(lines_all, big, rows[:, :3])
     for i, (lines, obs, _) in enumerate(probs):
         p, info = ap.abs_pol(lines, obs, return_info=True)
         assert _rad(p[0].R, Rb[i]) < 1e-10 and np.allclose(p[0].t, tb[i], atol=1e-9)
@@ -219,9 +219,9 @@ def test_degenerate_and_bad_input() -> None:
     with pytest.raises(ValueError, match="polish_steps"):
         ap.abs_pol(lines, obs, polish_steps=-1)
     with pytest.raises(ValueError, match="slices must have shape"):
-        ap.abs_pol_minimal_batch(lines, obs, np.zeros((2, 4), int))
+        solvers.abs_pol_minimal_batch(lines, obs, np.zeros((2, 4), int))
     with pytest.raises(ValueError, match="index into"):
-        ap.abs_pol_batch(lines, obs, np.array([[0, 1, 99]]))
+        solvers.abs_pol_batch(lines, obs, np.array([[0, 1, 99]]))
     # parallel lines: rotation about their direction is free
     P = rng.uniform(-1, 1, (5, 3)) + [0, 0, 6]
     par = Lines3D.from_endpoints(P, P + [1.0, 0.0, 0.0])

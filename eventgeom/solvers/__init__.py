@@ -20,7 +20,8 @@ the velocity together on every event at its own time, with a 12 x 12 covariance.
 """
 
 from ._abs_lin import abs_lin
-from ._abs_pol import BatchResult, abs_pol, abs_pol_batch, abs_pol_minimal, abs_pol_minimal_batch, stack_problems
+from ._abs_pol import BatchResult, abs_pol, abs_pol_minimal
+from ._abs_pol_batch import abs_pol_batch, abs_pol_minimal_batch, stack_problems
 from ._common import SolveInfo, kernels_cached, pose_cost, rank_poses, refine_pose, translation_lsq
 from ._joint import nees, pose_covariance, refine_pose_velocity, velocity_covariance
 from ._loader import KernelLoadError
