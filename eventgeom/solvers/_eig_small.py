@@ -2,17 +2,15 @@
 
 :func:`eigvals_small` (``A`` (n, n) float64 -> ``(w, ok)``: complex eigenvalues, success flag) is
 LAPACK's ``dgeev`` path for eigenvalues only, transcribed into plain loops so that numba compiles it into
-the caller (no external call, no BLAS, no allocation inside the iteration):
+the caller (no external call, no BLAS, no allocation inside the iteration): 0. scaling by a power of 2
+when ``max |a_ij|`` is outside ``[1e-100, 1e100]``; 1. balancing (``dgebal``, ``job = 'B'``);
+2. Householder reduction to upper Hessenberg form (``dgehd2``); 3. Francis implicit double-shift QR on
+the active window (``dlahqr``, ``wantt = wantz = false``) with the Ahues-Tisseur deflation test,
+exceptional shifts and ``dlanv2`` for the final 2x2 blocks (complex-conjugate pairs exactly conjugate).
 
-0. scaling of a matrix with ``max |a_ij|`` outside ``[1e-100, 1e100]`` by a power of 2;
-1. balancing (``dgebal``, ``job = 'B'``): isolated eigenvalues read off, the rest scaled by powers of 2;
-2. Householder reduction to upper Hessenberg form (``dgehd2``; reflectors not kept);
-3. Francis implicit double-shift QR on the active window (``dlahqr``, ``wantt = wantz = false``) with
-   the Ahues-Tisseur deflation test, exceptional shifts and ``dlanv2`` for the final 2x2 blocks
-   (complex-conjugate pairs exactly conjugate).
-
-Meant for ``n`` up to a few dozen (the 8x8 and 27x27 action matrices of :mod:`._gen`); the arithmetic is
-LAPACK's. Rationale, timings and implementation notes: ``notes/kernels.md``.
+One algorithm in one file: the four LAPACK stages belong together, which is why this module is longer
+than the house's ~500 lines. Meant for ``n`` up to a few dozen (the 8x8 and 27x27 action matrices of
+:mod:`._gen`). Rationale, timings and implementation notes: ``notes/kernels.md``.
 """
 
 from __future__ import annotations
