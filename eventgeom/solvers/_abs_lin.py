@@ -13,7 +13,7 @@ are one instant (``obs.window(k)``); poses map world to camera. Derivation and m
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -99,8 +99,22 @@ def _candidates(lines: Lines3D, obs: Observations, normalize: bool, w2: float
     return (np.concatenate(Rs), np.concatenate(ts), np.concatenate(costs), np.concatenate(front), detail)
 
 
+@overload
+def abs_lin(
+    lines: Lines3D, obs: Observations, refine: bool = ..., return_info: Literal[False] = ..., *,
+    orth_weight: float = ..., normalize: bool = ...,
+) -> list[Pose]: ...
+
+
+@overload
+def abs_lin(
+    lines: Lines3D, obs: Observations, refine: bool = ..., *, return_info: Literal[True],
+    orth_weight: float = ..., normalize: bool = ...,
+) -> tuple[list[Pose], SolveInfo]: ...
+
+
 def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info: bool = False,
-            orth_weight: float = ORTH_WEIGHT, normalize: bool = True) -> Any:
+            orth_weight: float = ORTH_WEIGHT, normalize: bool = True) -> list[Pose] | tuple[list[Pose], SolveInfo]:
     """Linear absolute pose (R, t) from one instant's slices and events.
 
     Parameters

@@ -19,7 +19,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -352,10 +352,26 @@ def _finish(lines: Lines3D, obs: Observations, res: BatchResult, front: Array, r
 
 
 # ---------------------------------------------------------------------------- public
+@overload
+def abs_pol(
+    lines: Lines3D, obs: Observations, refine: bool = ..., return_info: Literal[False] = ..., *,
+    rng: np.random.Generator | None = ..., weighted: bool = ..., imag_tol: float = ...,
+    polish_steps: int = ..., orth_weight: float = ...,
+) -> list[Pose]: ...
+
+
+@overload
+def abs_pol(
+    lines: Lines3D, obs: Observations, refine: bool = ..., *, return_info: Literal[True],
+    rng: np.random.Generator | None = ..., weighted: bool = ..., imag_tol: float = ...,
+    polish_steps: int = ..., orth_weight: float = ...,
+) -> tuple[list[Pose], SolveInfo]: ...
+
+
 def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info: bool = False, *,
             rng: np.random.Generator | None = None, weighted: bool = True,
             imag_tol: float = IMAG_TOL, polish_steps: int = POLISH_STEPS,
-            orth_weight: float = ORTH_WEIGHT) -> Any:
+            orth_weight: float = ORTH_WEIGHT) -> list[Pose] | tuple[list[Pose], SolveInfo]:
     """Absolute pose from ``S >= 3`` slices of ``>= 3`` lines at one instant (27-solution solver).
 
     Finds all stationary points of the unnormalised Cayley orthogonality cost
@@ -428,10 +444,26 @@ def abs_pol(lines: Lines3D, obs: Observations, refine: bool = False, return_info
     return _finish(lines, obs, res, front, refine, orth_weight, return_info, "abs_pol", {"dropped_slices": dropped})
 
 
+@overload
+def abs_pol_minimal(
+    lines: Lines3D, obs: Observations, refine: bool = ..., return_info: Literal[False] = ..., *,
+    rng: np.random.Generator | None = ..., imag_tol: float = ..., polish_steps: int = ...,
+    orth_weight: float = ...,
+) -> list[Pose]: ...
+
+
+@overload
+def abs_pol_minimal(
+    lines: Lines3D, obs: Observations, refine: bool = ..., *, return_info: Literal[True],
+    rng: np.random.Generator | None = ..., imag_tol: float = ..., polish_steps: int = ...,
+    orth_weight: float = ...,
+) -> tuple[list[Pose], SolveInfo]: ...
+
+
 def abs_pol_minimal(lines: Lines3D, obs: Observations, refine: bool = False, return_info: bool = False, *,
                     rng: np.random.Generator | None = None,
                     imag_tol: float = IMAG_TOL, polish_steps: int = POLISH_STEPS_MINIMAL,
-                    orth_weight: float = ORTH_WEIGHT) -> Any:
+                    orth_weight: float = ORTH_WEIGHT) -> list[Pose] | tuple[list[Pose], SolveInfo]:
     """Minimal absolute pose from exactly three slices of three distinct lines (up to 8 solutions).
 
     Solves ``n_i' R~(s) d_i = 0``, ``i = 1..3``; every real solution is returned (each satisfies

@@ -16,7 +16,7 @@ once); ``v`` then has 6 >= 3 rows; every slice needs >= 2 events. Entry point :f
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -112,8 +112,21 @@ def check_velocity_problem(lines: Any, obs: Any, pose: Any, solver: str, t0: Any
     return t0
 
 
+@overload
+def vel_lin(
+    lines: Lines3D, obs: Observations, pose: Pose, return_info: Literal[False] = ..., *,
+    t0: float | None = ...,
+) -> list[Velocity]: ...
+
+
+@overload
+def vel_lin(
+    lines: Lines3D, obs: Observations, pose: Pose, *, return_info: Literal[True], t0: float | None = ...,
+) -> tuple[list[Velocity], SolveInfo]: ...
+
+
 def vel_lin(lines: Lines3D, obs: Observations, pose: Pose, return_info: bool = False, *,
-            t0: float | None = None) -> Any:
+            t0: float | None = None) -> list[Velocity] | tuple[list[Velocity], SolveInfo]:
     """Linear (omega, v) from all windows, given the pose at ``t0``.
 
     Parameters

@@ -17,7 +17,7 @@ given) needs 3 lines in 2 windows — the same. Entry point :func:`vel_opt`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -32,9 +32,23 @@ from ._vel_lin import check_velocity_problem, vel_lin, velocity_verdict
 __all__ = ["vel_opt"]
 
 
+@overload
+def vel_opt(
+    lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None = ...,
+    return_info: Literal[False] = ..., *, max_nfev: int = ..., residual: str = ..., t0: float | None = ...,
+) -> list[Velocity]: ...
+
+
+@overload
+def vel_opt(
+    lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None = ..., *,
+    return_info: Literal[True], max_nfev: int = ..., residual: str = ..., t0: float | None = ...,
+) -> tuple[list[Velocity], SolveInfo]: ...
+
+
 def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None = None,
             return_info: bool = False, max_nfev: int = 100, residual: str = "distance", *,
-            t0: float | None = None) -> Any:
+            t0: float | None = None) -> list[Velocity] | tuple[list[Velocity], SolveInfo]:
     """Refine (omega, v) on every event's point-to-line distance at its own timestamp.
 
     Parameters
