@@ -154,7 +154,8 @@ def abs_lin(lines: Lines3D, obs: Observations, refine: bool = True, return_info:
     """
     check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES_PLANAR)
     obs, dropped = drop_unusable(obs, "abs_lin")
-    check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES_PLANAR)
+    if dropped:
+        check_problem(lines, obs, solver="abs_lin", min_lines=MIN_LINES_PLANAR)
     w2 = float(orth_weight) ** 2
     Rs, ts, costs, front, detail = _candidates(lines, obs, normalize, w2)
     order = cheirality_order(costs, front)
