@@ -1,19 +1,15 @@
-"""The solvers' compiled kernels (numba), gathered from :mod:`._numba` (``linalg``, ``pose``, ``abs_pol``,
-``velocity``) for the lazy loader: one implementation each.
+"""The solvers' compiled kernels (numba), gathered from :mod:`._numba` for the lazy loader.
 
-The solver modules and :mod:`._common` keep the checks, the errors and the documentation; the arithmetic
-over events, slices and candidates lives here as plain loops compiled by :func:`jit` (numba, ``cache=True``).
-``NUMBA_DISABLE_JIT=1`` runs them as Python, all but the LAPACK binding :func:`eig_real`; each compiled
-function's Python original is its ``.py_func``. Arguments are the raw arrays of the data model:
-
-* ``D, Mo`` (L, 3): line directions and moments (:class:`~eventgeom.Lines3D` ``d``, ``m``);
-* ``sl`` (S,): slice -> line; ``n`` (S, 3): event-plane normals; ``es`` (E,): event -> slice;
-  ``h`` (E, 3): event bearings; ``Rs`` (K, 3, 3), ``ts`` (K, 3): candidate poses (``X_c = R X_w + t``).
-
-Contents: small dense linear algebra (:func:`mm3`, :func:`eigh3`, :func:`lu_solve`, :func:`eig_real`, ...),
-pose scoring (:func:`pose_scores`, :func:`translations`), the linear method (:func:`abs_lin_solve`), the
-polynomial solvers' wrappers (:func:`pol_candidates`), the refinements' residuals and Jacobians
-(:func:`pose_residuals_jacobian`, :func:`velocity_residuals_jacobian`). Why compiled: ``notes/kernels.md``.
+One implementation each, by concern: ``linalg`` (:func:`jit`, :func:`mm3`, :func:`eigh3`, :func:`lu_solve`,
+:func:`eig_real`, ...), ``pose`` (:func:`pose_scores`, :func:`translations`, :func:`abs_lin_solve`, plane fits,
+:func:`pose_residuals_jacobian`), ``abs_pol`` (:func:`pol_slice_arrays`, :func:`pol_candidates`) and
+``velocity`` (:func:`velocity_residuals_jacobian`). The solver modules keep the checks, the errors and the
+documentation; the arithmetic over events, slices and candidates runs here as plain loops compiled with
+``cache=True``. ``NUMBA_DISABLE_JIT=1`` runs them as Python (all but the LAPACK binding :func:`eig_real`);
+each compiled function's Python original is its ``.py_func``. Arguments are the raw arrays of the data model:
+``D, Mo`` (L, 3) line directions and moments; ``sl`` (S,) slice -> line; ``n`` (S, 3) normals; ``es`` (E,)
+event -> slice; ``h`` (E, 3) bearings; ``Rs`` (K, 3, 3), ``ts`` (K, 3) poses. Why compiled:
+``notes/kernels.md``.
 """
 
 from ._numba.abs_pol import _cayley_R, _exp_left, _polish, _solve3, _translation_cost, pol_candidates, pol_slice_arrays
