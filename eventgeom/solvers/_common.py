@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from ..errors import DegenerateError
 from ..geometry import Pose, cross3, so3_exp
@@ -64,6 +63,8 @@ def kernels_cached() -> bool:
 #: reference protocol: 0.081 vs 0.054 degrees median), 0.1 keeps orthogonality as a weak
 #: regulariser at no measurable cost (0.0546 vs 0.0542 degrees).
 ORTH_WEIGHT = 0.1
+#: Relative step / cost-decrease tolerance of the pose refinement (:func:`refine_pose`).
+LM_TOL = 1e-13
 
 
 @dataclass(frozen=True)
@@ -312,31 +313,12 @@ def refine_pose(lines: Lines3D, obs: Observations, pose: Pose, orth_weight: floa
     ``d dist / d phi = -J_l(phi)' (g x b + (g x t) x a)`` and ``d dist / d t = -(g x a)``; of the
     orthogonality residual ``n . a``: ``J_l(phi)' (a x n)`` and 0. Residuals and Jacobian come from
     one compiled call (:func:`eventgeom.solvers._kernels.pose_residuals_jacobian`); the optimiser is
-    scipy's MINPACK LM.
+    compiled too (:func:`eventgeom.solvers._kernels.pose_lm`, Marquardt scaling, Nielsen damping).
     """
-    R0 = pose.R
-    cache: dict[bytes, tuple[Array, Array]] = {}
-
-    def state(x: Array) -> tuple[Array, Array]:
-        key = x.tobytes()
-        if key not in cache:  # fun and jac are evaluated at the same x: one compiled call for both
-            cache.clear()
-            cache[key] = _residuals_jacobian(lines, obs, R0, x, orth_weight)
-        return cache[key]
-
-    def fun(x: Array) -> Array:
-        return state(x)[0]
-
-    def jac(x: Array) -> Array:
-        return state(x)[1]
-
-    x0 = np.concatenate([np.zeros(3), pose.t])
-    r0 = fun(x0)
-    try:
-        sol = least_squares(fun, x0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-13, ftol=1e-13,
-                            gtol=1e-13)
-    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - defensive
+    R0 = np.ascontiguousarray(pose.R, dtype=float)
+    x, cost, cost0, _ = _kernels.pose_lm(lines.d, lines.m, obs.slice_line, obs.slice_normal, obs.event_slice,
+                                         obs.event_bearing, R0, np.ascontiguousarray(pose.t, dtype=float),
+                                         float(orth_weight), int(max_nfev), LM_TOL)
+    if not np.all(np.isfinite(x)) or not cost <= cost0:
         return pose
-    if not np.all(np.isfinite(sol.x)) or 2 * sol.cost > r0 @ r0:
-        return pose
-    return Pose(so3_exp(sol.x[:3]) @ R0, sol.x[3:])
+    return Pose(so3_exp(x[:3]) @ R0, x[3:])

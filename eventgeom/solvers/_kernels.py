@@ -2,7 +2,7 @@
 
 One implementation each, by concern: ``linalg`` (:func:`jit`, :func:`mm3`, :func:`eigh3`, :func:`lu_solve`,
 :func:`eig_real`, ...), ``pose`` (:func:`pose_scores`, :func:`translations`, :func:`abs_lin_solve`, plane fits,
-:func:`pose_residuals_jacobian`), ``abs_pol`` (:func:`pol_slice_arrays`, :func:`pol_candidates`) and
+:func:`pose_residuals_jacobian`, :func:`pose_lm`), ``abs_pol`` (:func:`pol_slice_arrays`, :func:`pol_candidates`) and
 ``velocity`` (:func:`velocity_residuals_jacobian`). The solver modules keep the checks, the errors and the
 documentation; the arithmetic over events, slices and candidates runs here as plain loops compiled with
 ``cache=True``. ``NUMBA_DISABLE_JIT=1`` runs them as Python (all but the LAPACK binding :func:`eig_real`);
@@ -23,6 +23,7 @@ from ._numba.pose import (
     conditioning_frame,
     direction_planes,
     plane_fit,
+    pose_lm,
     pose_residuals_jacobian,
     pose_scores,
     slice_spread,
@@ -33,5 +34,5 @@ from ._numba.velocity import velocity_residuals_jacobian
 __all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3",
            "pose_scores", "translations", "conditioning_frame", "abs_lin_solve", "OK", "CONCURRENT",
            "RANK_DEFICIENT", "pol_candidates", "pol_slice_arrays", "pose_residuals_jacobian",
-           "velocity_residuals_jacobian", "slice_spread", "plane_fit", "direction_planes", "_so3_coeffs",
+           "velocity_residuals_jacobian", "pose_lm", "slice_spread", "plane_fit", "direction_planes", "_so3_coeffs",
            "_solve3", "_cayley_R", "_exp_left", "_polish", "_translation_cost"]
