@@ -114,3 +114,30 @@ def test_a_wrong_pose_is_flagged():
         assert not v.reliable and v.reasons
     v = pose_verdict(sc.lines, w0, sc.pose, 1.0)
     assert v.reliable
+
+
+def test_verdict_variants_counts_each_definition():
+    """The three verdict variants count wrong/good exactly as documented (hand-built rows)."""
+    import pandas as pd
+
+    from eventgeom.experiments.degeneracy import verdict_variants
+
+    df = pd.DataFrame(dict(rot=[0.1, 0.1, 5.0, 179.0], centre_err=[0.01, 3.0, 0.01, 9.0], depth=[1.0] * 4,
+                           reliable=[True, False, False, False],
+                           reasons=["", "translation bound", "rotation bound", "translation bound"]))
+    v = verdict_variants(df)
+    assert v.loc["whole pose", "wrong_but_reliable"] == 0.0
+    assert v.loc["whole pose", "good_but_unreliable"] == 0.5      # row 1: rotation good, translation flagged
+    assert v.loc["rotation only", "wrong_but_reliable"] == 1 / 3  # rows 0, 1, 3 pass; row 3 is 179 deg off
+    assert v.loc["rotation only", "good_but_unreliable"] == 0.0
+    assert v.loc["whole pose, centre", "good_but_unreliable"] == 0.0  # row 1 is not good once the centre counts
+
+
+def test_verdict_trials_rows_are_solved_poses():
+    from eventgeom.experiments.degeneracy import VERDICT_SETTINGS, verdict_trials
+
+    df = verdict_trials(1, "abs_lin")
+    assert 0 < len(df) <= len(VERDICT_SETTINGS)
+    assert (df["rot"] >= 0).all() and (df["depth"] > 0).all()
+    generic = df[(df["kind"] != "planar") & (df["x"] == 1.0)]
+    assert len(generic) == 3 and generic["reliable"].all() and (generic["rot"] < 2).all()

@@ -12,7 +12,8 @@ about as generic as the reference's scenes):
 
 Everything else follows :func:`eventgeom.simulate.reference_scene`, so the study isolates the geometry.
 The planar case uses :func:`eventgeom.simulate.planar_scene`. :func:`reliability_summary` scores the
-solvers' ``reliable`` verdict over the study. Why each kind is degenerate: ``notes/reliability.md``.
+solvers' ``reliable`` verdict over the study, :func:`verdict_trials` / :func:`verdict_variants` compare
+verdict variants per trial. Why each kind is degenerate: ``notes/reliability.md``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 from ..geometry import Pose, Velocity, rot_zyx
 
 __all__ = ["KINDS", "degenerate_segments", "camera_segments_scene", "degenerate_scene", "reliability_summary",
-           "WRONG_DEG"]
+           "WRONG_DEG", "VERDICT_SETTINGS", "verdict_trials", "verdict_variants"]
 
 Array = NDArray[np.float64]
 
@@ -156,3 +157,67 @@ def reliability_summary(frames: dict, wrong_deg: float = WRONG_DEG) -> object:
                          wrong_but_reliable=(wrong & rel).sum() / max(rel.sum(), 1),
                          good_but_unreliable=(~wrong & ~rel).sum() / max((~wrong).sum(), 1), wrong=wrong.mean()))
     return pd.DataFrame(rows).set_index("method") if rows else pd.DataFrame()
+
+
+#: The settings :func:`verdict_trials` visits: each family at the sweep's ``eps``, the planar case at its angles.
+VERDICT_SETTINGS = ([(k, e) for k in KINDS for e in (1.0, 0.3, 0.1, 0.03, 0.01, 0.003, 0.001, 0.0)]
+                    + [("planar", a) for a in (0.0, 15.0, 30.0, 45.0, 60.0, 70.0, 80.0)])
+
+
+def verdict_trials(n_trials: int, method: str = "abs_pol", seed: int = 1000) -> object:
+    """Per-trial verdict details of a refined pose solver over :data:`VERDICT_SETTINGS` (1 px, 1 ms, 10 lines).
+
+    Returns
+    -------
+    DataFrame
+        ``kind, x`` (eps or view angle), ``rot`` (degrees), ``centre_err`` (world units), ``depth``,
+        ``rotation_bound_deg``, ``translation_bound``, ``reliable``, ``reasons`` (reason names joined by ``;``).
+    """
+    import pandas as pd
+
+    from ..metrics import geodesic_error_deg
+    from ..simulate import planar_scene
+    from ..solvers import abs_lin, abs_pol
+
+    if method not in ("abs_pol", "abs_lin"):
+        raise ValueError(f"verdict_trials: method must be 'abs_pol' or 'abs_lin', found {method!r}")
+    solver = abs_pol if method == "abs_pol" else abs_lin
+    rows = []
+    for i, (kind, x) in enumerate(VERDICT_SETTINGS):
+        rng = np.random.default_rng(seed + i)
+        for _ in range(n_trials):
+            sc = (planar_scene(rng, n_lines=10, view_angle_deg=x, time_noise=1e-3) if kind == "planar"
+                  else degenerate_scene(rng, kind, x))
+            try:
+                poses, info = solver(sc.lines, sc.obs.window(0), refine=True, return_info=True)
+            except ValueError:  # DegenerateError: below the minimum, counted as not solved
+                continue
+            p = poses[0]
+            rows.append(dict(kind=kind, x=x, rot=float(geodesic_error_deg(sc.pose.R, p.R)),
+                             centre_err=float(np.linalg.norm(p.center - sc.pose.center)),
+                             depth=info.detail["depth"], rotation_bound_deg=info.detail["rotation_bound_deg"],
+                             translation_bound=info.detail["translation_bound"], reliable=info.reliable,
+                             reasons=";".join(r.split(":")[0] for r in info.reasons)))
+    return pd.DataFrame(rows)
+
+
+def verdict_variants(df: object, wrong_deg: float = WRONG_DEG, centre_rel: float = 0.1) -> object:
+    """Wrong-but-reliable and good-but-unreliable fractions of three verdicts on :func:`verdict_trials` rows.
+
+    ``whole pose``: the shipped verdict, good = rotation within ``wrong_deg``; ``rotation only``: the verdict
+    without its translation bound; ``whole pose, centre``: the shipped verdict, good = rotation within
+    ``wrong_deg`` and camera centre within ``centre_rel`` times the depth.
+    """
+    import pandas as pd
+
+    wrong = df["rot"].to_numpy() > wrong_deg
+    rel = df["reliable"].to_numpy(bool)
+    rot_rel = ~df["reasons"].str.contains("cheirality|residual|rotation").to_numpy(bool)
+    wrong_c = wrong | (df["centre_err"].to_numpy() > centre_rel * df["depth"].to_numpy())
+
+    def rates(w: np.ndarray, r: np.ndarray) -> dict:
+        return dict(wrong_but_reliable=(w & r).sum() / max(r.sum(), 1),
+                    good_but_unreliable=(~w & ~r).sum() / max((~w).sum(), 1), results=len(w))
+
+    return pd.DataFrame({"whole pose": rates(wrong, rel), "rotation only": rates(wrong, rot_rel),
+                         "whole pose, centre": rates(wrong_c, rel)}).T
