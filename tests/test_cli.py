@@ -107,3 +107,41 @@ def test_missing_data_exits_2_with_one_line(tmp_path):
                          cwd=tmp_path)
     assert res.returncode == 2
     assert res.stderr.count("\n") == 1 and "not found" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_map_sequence_not_fetched_or_incomplete_exits_2(tmp_path, monkeypatch, capsys):
+    from eventgeom.realdata.datasets import MARKER
+
+    monkeypatch.setenv("EVENTGEOM_DATA", str(tmp_path))
+    assert main(["realdata", "map", "--sequence", "poster_6dof"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not fetched" in err and "data fetch poster_6dof" in err
+    folder = tmp_path / "ecd_poster_6dof"  # fetched events only: no frames, no ground truth
+    folder.mkdir()
+    for f in ("events.txt", "calib.txt", MARKER):
+        (folder / f).write_text("")
+    assert main(["realdata", "map", "--sequence", "poster_6dof"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "images.txt, groundtruth.txt missing" in err
+    with pytest.raises(SystemExit):  # one source at a time
+        build_parser().parse_args(["realdata", "map", "--sequence", "x", "--data", "y"])
+
+
+def test_map_sequence_builds_into_the_sequence_folder(tmp_path, monkeypatch):
+    """A fetched sequence's map goes to its own folder (the build itself is the packaged one's)."""
+    import eventgeom.realdata.wallmap.build as build
+    from eventgeom.realdata.datasets import MARKER
+
+    folder = tmp_path / "ecd_shapes_6dof"
+    folder.mkdir()
+    for f in ("events.txt", "calib.txt", "images.txt", "groundtruth.txt", MARKER):
+        (folder / f).write_text("")
+    monkeypatch.setenv("EVENTGEOM_DATA", str(tmp_path))
+    seen = {}
+    monkeypatch.setattr("eventgeom.io.load_ecd", lambda f: seen.setdefault("folder", f))
+    monkeypatch.setattr(build, "build_map", lambda rec, **kw: "MAP")
+    monkeypatch.setattr(build, "save_map", lambda out, wmap, source: seen.setdefault("out", out))
+    monkeypatch.setattr(build, "validate_map", lambda rec, wmap: None)
+    monkeypatch.setattr(build, "format_validation", lambda v: "ok")
+    assert main(["realdata", "map", "--sequence", "shapes_6dof"]) == 0
+    assert seen["folder"] == folder and seen["out"] == folder / "map.txt"

@@ -144,12 +144,33 @@ def build_map(rec: EcdRecording, progress: bool = True, cache: bool = True, fram
     return wmap
 
 
+def _sequence_folder(name: str) -> Path:
+    """The folder of fetched sequence ``name`` with the frames and ground truth a map is built from."""
+    from ...cli import UserError
+    from ..datasets import SEQUENCES, fetched_sequence_dir, sequence_dir
+
+    folder = fetched_sequence_dir(name)
+    if folder is None:
+        known = "" if name in SEQUENCES else f" (known: {', '.join(sorted(SEQUENCES))})"
+        raise UserError(f"--sequence {name}: not fetched into {sequence_dir(name)}{known}; run "
+                        f"`python -m eventgeom data fetch {name}` first")
+    missing = [f for f in ("images.txt", "groundtruth.txt") if not (folder / f).is_file()]
+    if missing:
+        raise UserError(f"--sequence {name}: {', '.join(missing)} missing in {folder}: a map needs the frames "
+                        "and the ground truth")
+    return folder
+
+
 def _cli_map(args: argparse.Namespace) -> int:
     from ...io import load_ecd
 
-    rec = load_ecd(args.data)
+    folder, default_out = args.data, default_map_path()
+    if args.sequence is not None:
+        folder = _sequence_folder(args.sequence)
+        default_out = folder / "map.txt"
+    rec = load_ecd(folder)
     wmap = build_map(rec, progress=True, cache=not args.no_cache)
-    out = Path(args.out) if args.out else default_map_path()
+    out = Path(args.out) if args.out else default_out
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(out, wmap, source="python -m eventgeom realdata map; eventgeom.realdata.wallmap.build_map "
                                f"{json.dumps(BUILD_DEFAULTS, sort_keys=True)}")
@@ -160,9 +181,13 @@ def _cli_map(args: argparse.Namespace) -> int:
 
 def register_cli(subparsers: Any) -> None:
     """Add ``map`` to the ``realdata`` sub-command group:
-    ``python -m eventgeom realdata map [--out PATH] [--no-cache] [--data FOLDER]``."""
+    ``python -m eventgeom realdata map [--out PATH] [--no-cache] [--data FOLDER | --sequence NAME]``."""
     p = subparsers.add_parser("map", help="rebuild the 3D line map of the wall and print its validation")
-    p.add_argument("--out", default=None, help="output map file (default: the packaged map)")
+    p.add_argument("--out", default=None, help="output map file (default: the packaged map; with --sequence, "
+                                               "map.txt in the sequence's folder)")
     p.add_argument("--no-cache", action="store_true", help="rebuild even if a cached map exists")
-    p.add_argument("--data", default=None, help="sequence folder (default: eventgeom.dataset_dir())")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--data", default=None, help="sequence folder (default: eventgeom.dataset_dir())")
+    src.add_argument("--sequence", default=None, help="a sequence fetched with `python -m eventgeom data fetch NAME` "
+                                                      "(a planar scene: shapes_*, poster_*)")
     p.set_defaults(func=_cli_map)
