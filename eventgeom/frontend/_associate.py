@@ -86,29 +86,15 @@ def project_segments(line_map: LineMap, camera: PinholeCamera, pose: Pose, veloc
     valid : ndarray of bool, shape (K, L)
         Some part of the segment lies in front of ``near``.
     """
-    R, t = pose.at_times(times, velocity, t0)
+    tau = np.ascontiguousarray(as_array(times, "times", (None,)) - float(t0))
     P, Q = line_map.endpoints
-    Xp = np.einsum("kij,lj->kli", R, P) + t[:, None, :]
-    Xq = np.einsum("kij,lj->kli", R, Q) + t[:, None, :]
-    zp, zq = Xp[..., 2], Xq[..., 2]
-    valid = (zp >= near) | (zq >= near)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = ((near - zp) / (zq - zp))[..., None]  # where z = near along P -> Q (one end behind)
-        cut = s * (Xq - Xp) + Xp
-    Xp, Xq = (np.where(((zp < near) & valid)[..., None], cut, Xp),
-              np.where(((zq < near) & valid)[..., None], cut, Xq))
-
-    def pix(X: Array) -> Array:
-        z = np.where(X[..., 2] > 0, X[..., 2], np.inf)
-        x, y = X[..., 0] / z, X[..., 1] / z
-        K = camera.K
-        return np.stack([K[0, 0] * x + K[0, 1] * y + K[0, 2], K[1, 1] * y + K[1, 2]], axis=-1)
-
-    A, B = pix(Xp), pix(Xq)
-    bad = ~valid | ~np.all(np.isfinite(A), axis=-1) | ~np.all(np.isfinite(B), axis=-1)
-    A[bad] = 0.0
-    B[bad] = 0.0
-    return A, B, ~bad
+    K, L = tau.shape[0], P.shape[0]
+    A, B, valid = np.empty((K, L, 2)), np.empty((K, L, 2)), np.empty((K, L), np.bool_)
+    Kc = camera.K
+    _kernels.project_knots(pose.R, pose.t, velocity.omega, velocity.v, tau, np.ascontiguousarray(P),
+                           np.ascontiguousarray(Q), np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]]),
+                           float(near), A, B, valid)
+    return A, B, valid
 
 
 def _visible(A: Array, B: Array, valid: NDArray[np.bool_], camera: PinholeCamera, margin: float) -> NDArray[np.bool_]:
@@ -146,9 +132,9 @@ def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Veloc
 
 
 def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt: float, A: Array, B: Array,
-            vis: NDArray[np.bool_], gate: Array, polarity: bool, ratio: float,
-            L: int) -> tuple[NDArray[np.int64], Array, NDArray[np.int8]]:
-    """One association pass: the two nearest gated candidates (compiled), polarity, ratio test."""
+            vis: NDArray[np.bool_], gate: Array, polarity: bool, ratio: float, L: int, noise_px: float,
+            log_odds: float) -> tuple[NDArray[np.int64], Array, NDArray[np.int8]]:
+    """One association pass: the two nearest gated candidates (compiled), polarity, likelihood and ratio test."""
     N = len(events)
     l1, l2 = np.full(N, -1, np.int64), np.full(N, -1, np.int64)
     d1, d2 = np.full(N, np.inf), np.full(N, np.inf)
@@ -165,7 +151,8 @@ def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt:
         pol = np.where(n_seg < POLARITY_MIN_EVENTS, -1, np.where(frac >= POLARITY_PURITY, 1,
                                                                  np.where(frac <= 1 - POLARITY_PURITY, 0, -1)))
     label, dist, status = np.empty(N, np.int64), np.empty(N), np.empty(N, np.int8)
-    _kernels.decide(l1, l2, d1, d2, events.p, pol, float(ratio) ** 2, label, dist, status)
+    _kernels.decide(l1, l2, d1, d2, events.p, pol, float(ratio) ** 2, 0.5 / noise_px ** 2, float(log_odds), label, dist,
+                    status)
     return label, dist, status
 
 
@@ -214,9 +201,10 @@ def _check_cov(covariance: Any) -> Array | None:
 
 def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose,
               velocity: Velocity | None = None, *, t0: float | None = None, covariance: Any = None,
-              gate_px: float = 3.0, k_sigma: float = 3.0, ambiguity_ratio: float = 0.3,
+              gate_px: float = 3.0, k_sigma: float = 3.0, ambiguity_ratio: float = 1.0,
               near: float = 1e-3, max_interp_px: float = 0.05, cell_px: float = 16.0,
-              polarity: bool = True, refine: bool | None = None) -> Association:
+              polarity: bool = True, refine: bool | None = None, noise_px: float = 1.0,
+              ambiguity_odds: float = 5.0) -> Association:
     """Assign each event of one window to the nearest projected map segment.
 
     Parameters
@@ -291,17 +279,17 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
     ta, tb = (float(events.t[0]), float(events.t[-1])) if N else (t0, t0)
     tb = max(tb, ta + 1e-9)
     K = 2
-    while True:
-        tk = np.linspace(ta, tb, K)
-        A, B, valid = project_segments(line_map, camera, pose, velocity, t0, tk, near)
+    while True:  # project at the knots and their midpoints in one call; refine until the midpoints agree
+        tf = np.linspace(ta, tb, 2 * K - 1)
+        Af, Bf, vf = project_segments(line_map, camera, pose, velocity, t0, tf, near)
+        A, B, valid = Af[::2], Bf[::2], vf[::2]
         vis = _visible(A, B, valid, camera, 4 * gate_px)
+        tk = tf[::2]
         if K >= MAX_KNOTS:
             break
-        tm = 0.5 * (tk[1:] + tk[:-1])
-        Am, Bm, vm = project_segments(line_map, camera, pose, velocity, t0, tm, near)
-        use = vis[1:] & vis[:-1] & vm
-        err = np.maximum(np.abs(Am - 0.5 * (A[1:] + A[:-1])).max(axis=-1),
-                         np.abs(Bm - 0.5 * (B[1:] + B[:-1])).max(axis=-1))
+        use = vis[1:] & vis[:-1] & vf[1::2]
+        err = np.maximum(np.abs(Af[1::2] - 0.5 * (A[1:] + A[:-1])).max(axis=-1),
+                         np.abs(Bf[1::2] - 0.5 * (B[1:] + B[:-1])).max(axis=-1))
         if not np.any(use) or err[use].max() <= max_interp_px:
             break
         K = 2 * K - 1
@@ -322,12 +310,14 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         x0, y0, x1, y1 = tab.bounds
         grid = (x0, y0, float(cell_px), int(np.ceil((x1 - x0) / cell_px)) + 1, int(np.ceil((y1 - y0) / cell_px)) + 1)
     inv_dt = (K - 1) / (tb - ta)
-    label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L)
+    label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L,
+                                  noise_px, np.log(ambiguity_odds))
     refine = cov is not None if refine is None else bool(refine)
     if refine and grid is not None and np.any(status == STATUS_ASSIGNED):
         A, B, moved = _corrected(events, tab, label, camera, ta, inv_dt, A, B)
         gate = np.where(moved[None, :], float(gate_px), gate)
-        label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L)
+        label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L,
+                                  noise_px, np.log(ambiguity_odds))
     cnt = np.bincount(status, minlength=3)
     counts = {"events": N, "assigned": int(cnt[0]), "clutter": int(cnt[1]), "ambiguous": int(cnt[2]),
               "visible_segments": n_visible, "knots": K}

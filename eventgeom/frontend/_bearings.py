@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from ..camera import PinholeCamera
 from ..io import EventArray
+from ._kernels import check_pass
 
 __all__ = ["PixelTable", "pixel_table", "event_bearings", "check_events"]
 
@@ -86,19 +87,17 @@ def check_events(events: EventArray, camera: PinholeCamera) -> None:
     if len(events) == 0:
         return
     t = events.t
-    if not np.all(np.isfinite(t)):
-        raise ValueError(f"events.t contains {int(np.count_nonzero(~np.isfinite(t)))} non-finite time(s)")
-    dec = np.flatnonzero(t[1:] < t[:-1])
-    if dec.size:
-        raise ValueError(f"events.t must be sorted (non-decreasing): {dec.size} decrease(s), first at index "
-                         f"{int(dec[0]) + 1} ({t[dec[0]]!r} s then {t[dec[0] + 1]!r} s)")
     W, H = camera.width, camera.height
-    for name, a, n in (("events.x", events.x, W), ("events.y", events.y, H)):
-        lo, hi = int(a.min()), int(a.max())
-        if lo < 0 or hi >= n:
-            bad = int(np.count_nonzero((a < 0) | (a >= n)))
+    nf, nd, first, bx, by = check_pass(t, events.x, events.y, W, H)
+    if nf:
+        raise ValueError(f"events.t contains {nf} non-finite time(s)")
+    if nd:
+        raise ValueError(f"events.t must be sorted (non-decreasing): {nd} decrease(s), first at index "
+                         f"{first} ({t[first - 1]!r} s then {t[first]!r} s)")
+    for name, a, n, bad in (("events.x", events.x, W, bx), ("events.y", events.y, H, by)):
+        if bad:
             raise ValueError(f"{name} must be in [0, {n}) (the sensor), found {bad} event(s) outside, range "
-                             f"[{lo}, {hi}]")
+                             f"[{int(a.min())}, {int(a.max())}]")
 
 
 def event_bearings(events: EventArray, camera: PinholeCamera) -> Array:

@@ -30,6 +30,88 @@ def _point_segment(px, py, ax, ay, bx, by):  # pragma: no cover - compiled
 
 
 @jit
+def project_knots(R, tv, om, v, tau, P, Q, Kc, near, A, B, valid):  # pragma: no cover - compiled
+    """Ideal-pinhole pixels ``A, B`` (K, L, 2) of the endpoints ``P, Q`` (L, 3) at ``tau`` (K,) s from
+    the reference time, pose ``exp([om tau]x) R``, ``exp([om tau]x) tv + v tau``; endpoints behind
+    ``near`` moved along their segment to depth ``near``; ``valid`` (K, L) false (``A = B = 0``) when
+    the segment is wholly behind. ``Kc`` = ``(fx, s, cx, fy, cy)``. In place."""
+    fx, sk, cx, fy, cy = Kc[0], Kc[1], Kc[2], Kc[3], Kc[4]
+    Rk = np.empty((3, 3))
+    tk = np.empty(3)
+    for k in range(tau.shape[0]):
+        w0, w1, w2 = om[0] * tau[k], om[1] * tau[k], om[2] * tau[k]
+        th2 = w0 * w0 + w1 * w1 + w2 * w2
+        if th2 < 1e-8:
+            a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
+            b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+        else:
+            th = np.sqrt(th2)
+            a = np.sin(th) / th
+            b = (1.0 - np.cos(th)) / th2
+        # exp = I + a W + b W^2, W = [w]x
+        E00, E11, E22 = 1.0 - b * (w1 * w1 + w2 * w2), 1.0 - b * (w0 * w0 + w2 * w2), 1.0 - b * (w0 * w0 + w1 * w1)
+        E01, E10 = -a * w2 + b * w0 * w1, a * w2 + b * w0 * w1
+        E02, E20 = a * w1 + b * w0 * w2, -a * w1 + b * w0 * w2
+        E12, E21 = -a * w0 + b * w1 * w2, a * w0 + b * w1 * w2
+        for j in range(3):
+            Rk[0, j] = E00 * R[0, j] + E01 * R[1, j] + E02 * R[2, j]
+            Rk[1, j] = E10 * R[0, j] + E11 * R[1, j] + E12 * R[2, j]
+            Rk[2, j] = E20 * R[0, j] + E21 * R[1, j] + E22 * R[2, j]
+        tk[0] = E00 * tv[0] + E01 * tv[1] + E02 * tv[2] + v[0] * tau[k]
+        tk[1] = E10 * tv[0] + E11 * tv[1] + E12 * tv[2] + v[1] * tau[k]
+        tk[2] = E20 * tv[0] + E21 * tv[1] + E22 * tv[2] + v[2] * tau[k]
+        for l in range(P.shape[0]):
+            px = Rk[0, 0] * P[l, 0] + Rk[0, 1] * P[l, 1] + Rk[0, 2] * P[l, 2] + tk[0]
+            py = Rk[1, 0] * P[l, 0] + Rk[1, 1] * P[l, 1] + Rk[1, 2] * P[l, 2] + tk[1]
+            pz = Rk[2, 0] * P[l, 0] + Rk[2, 1] * P[l, 1] + Rk[2, 2] * P[l, 2] + tk[2]
+            qx = Rk[0, 0] * Q[l, 0] + Rk[0, 1] * Q[l, 1] + Rk[0, 2] * Q[l, 2] + tk[0]
+            qy = Rk[1, 0] * Q[l, 0] + Rk[1, 1] * Q[l, 1] + Rk[1, 2] * Q[l, 2] + tk[1]
+            qz = Rk[2, 0] * Q[l, 0] + Rk[2, 1] * Q[l, 1] + Rk[2, 2] * Q[l, 2] + tk[2]
+            ok = pz >= near or qz >= near
+            if ok and (pz < near or qz < near):
+                f = (near - pz) / (qz - pz)
+                cxx, cyy, czz = px + f * (qx - px), py + f * (qy - py), pz + f * (qz - pz)
+                if pz < near:
+                    px, py, pz = cxx, cyy, czz
+                else:
+                    qx, qy, qz = cxx, cyy, czz
+            if ok and pz > 0.0 and qz > 0.0:
+                ax, ay, bx, by = px / pz, py / pz, qx / qz, qy / qz
+                A[k, l, 0], A[k, l, 1] = fx * ax + sk * ay + cx, fy * ay + cy
+                B[k, l, 0], B[k, l, 1] = fx * bx + sk * by + cx, fy * by + cy
+                ok = np.isfinite(A[k, l, 0]) and np.isfinite(A[k, l, 1]) and np.isfinite(B[k, l, 0]) and \
+                    np.isfinite(B[k, l, 1])
+            else:
+                ok = False
+            if not ok:
+                A[k, l, 0], A[k, l, 1], B[k, l, 0], B[k, l, 1] = 0.0, 0.0, 0.0, 0.0
+            valid[k, l] = ok
+
+
+@jit
+def check_pass(t, x, y, width, height):  # pragma: no cover - compiled
+    """One pass over the events: ``(non-finite times, decreasing steps, first decrease (index of the
+    later event, -1 if none), x off the sensor, y off the sensor)``."""
+    nf, nd, first, bx, by = 0, 0, -1, 0, 0
+    prev = -np.inf
+    for e in range(t.shape[0]):
+        te = t[e]
+        if not np.isfinite(te):
+            nf += 1
+        elif te < prev:
+            nd += 1
+            if first < 0:
+                first = e
+        if np.isfinite(te):
+            prev = te
+        if x[e] < 0 or x[e] >= width:
+            bx += 1
+        if y[e] < 0 or y[e] >= height:
+            by += 1
+    return nf, nd, first, bx, by
+
+
+@jit
 def build_grid(A, B, valid, gate, x0, y0, cell, nx, ny):  # pragma: no cover - compiled
     """CSR lists ``(start ((K-1) * nx * ny + 1,), items)`` of the segments near each cell of each interval."""
     K, L = A.shape[0], A.shape[1]
@@ -146,22 +228,27 @@ def assign(x, y, p, t, tab_uv, width, ta, inv_dt, seg, start, items, x0, y0, cel
 
 
 @jit
-def decide(lab1, lab2, d1s, d2s, p, pol, ratio2, label, dist, status):  # pragma: no cover - compiled
+def decide(lab1, lab2, d1s, d2s, p, pol, ratio2, inv2s2, log_odds, label, dist, status):  # pragma: no cover - compiled
     """Final label / distance (px) / status of every event: candidates whose segment has the other dominant
-    polarity (``pol`` (L,) 0 / 1, -1: none) are dropped, then the ratio test ``d1 > ratio^2 d2`` (squared)."""
+    polarity (``pol`` (L,) 0 / 1, -1: none) are dropped; of two remaining candidates the one of larger
+    Gaussian likelihood ``logw[l] - d^2 inv2s2`` wins when it beats the other by ``log_odds`` and passes
+    the ratio test ``d1 <= ratio d2`` (squared distances); otherwise the event is ambiguous."""
     for e in range(lab1.shape[0]):
         a, b, da, db = lab1[e], lab2[e], d1s[e], d2s[e]
         if b >= 0 and pol[b] >= 0 and pol[b] != p[e]:
             b, db = -1, np.inf
         if a >= 0 and pol[a] >= 0 and pol[a] != p[e]:
             a, da, b, db = b, db, -1, np.inf
+        if a >= 0 and b >= 0:
+            if (db - da) * inv2s2 < log_odds or da > ratio2 * db:
+                dist[e] = np.sqrt(da)
+                label[e] = -1
+                status[e] = STATUS_AMBIGUOUS
+                continue
         dist[e] = np.sqrt(da)
         if a < 0:
             label[e] = -1
             status[e] = STATUS_CLUTTER
-        elif b >= 0 and da > ratio2 * db:
-            label[e] = -1
-            status[e] = STATUS_AMBIGUOUS
         else:
             label[e] = a
             status[e] = STATUS_ASSIGNED
