@@ -13,7 +13,8 @@ from .linemap import LineMap
 from .lines import Lines3D
 from .observations import Observations
 from .paths import data_dir, dataset_dir
+from .tracking import Track, TrackOptions, track
 
 __all__ = ["Pose", "Velocity", "Lines3D", "LineMap", "PinholeCamera", "Observations", "DegenerateError",
-           "data_dir", "dataset_dir"]
+           "data_dir", "dataset_dir", "track", "Track", "TrackOptions"]
 __version__ = "0.1.0"

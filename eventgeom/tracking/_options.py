@@ -1,0 +1,116 @@
+"""Tracker options: one documented defaults object (:class:`TrackOptions`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+__all__ = ["TrackOptions"]
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """Every setting of :func:`~eventgeom.track`; units are seconds, pixels, radians and the map's unit.
+
+    Attributes
+    ----------
+    window : float
+        Longest tracking window (s); one pose and velocity per window, at its middle.
+    window_angle_deg : float or None
+        Windows shorten so that the predicted rotation over one is at most this (deg): the
+        constant-velocity model stays within a pixel at high speed and each window holds about the
+        same number of events; None: every window is ``window`` long.
+    min_window : float
+        Shortest window (s).
+    narrow_sigma_px : float
+        When the prediction's 3-sigma image uncertainty is below this (px), association is one pass
+        with the fixed gate ``hypot(gate_px, 3 sigma)``; above, per-segment gates from the covariance
+        and the front-end's second pass.
+    gate_px : float
+        Association gate (undistorted px) of a well-predicted segment (the front-end's ``gate_px``).
+    loss_scale_px : float
+        Huber scale (px) of the joint pose-velocity refinement.
+    inlier_px : float
+        An event is an inlier of a pose when within this distance (px) of its line's image at its time.
+    local_ratio : float
+        Local refinement from the prediction when at least this fraction of the window's associated
+        events are inliers of the prediction; otherwise a robust pose (LO-MSAC) first.
+    min_lines, min_events : int
+        Fewest distinct lines / associated events of a window that is trusted (otherwise coast).
+    min_inlier_ratio : float
+        Fewest inlier fraction of the refined result (otherwise coast: "unreliable").
+    max_step_deg, max_step_sigma : float
+        Implausible step: the estimate is off the prediction by more than ``max_step_deg`` and by more
+        than ``max_step_sigma`` predicted standard deviations of the rotation.
+    max_speed_deg_s : float
+        An estimated angular speed above this is implausible.
+    angular_accel, linear_accel : float
+        Process noise of the constant-velocity prediction: angular (rad/s^2) and linear (map unit/s^2)
+        acceleration standard deviations.
+    init_sigma_deg, init_sigma_t, init_sigma_omega, init_sigma_v : float
+        Standard deviations of a given initial pose (deg, map unit) and velocity (rad/s, map unit/s;
+        used when no initial velocity is given, else a tenth of them).
+    lost_after : float
+        After coasting this long (s) the track is lost: no pose is reported until re-initialised.
+    max_coast_sigma_deg : float
+        Lost as soon as the predicted rotation standard deviation exceeds this (deg).
+    cold_start_every : float
+        While lost, a cold start is tried on at most one window every this many seconds.
+    use_prior : bool
+        Fuse the prediction (its 12 x 12 covariance) into the joint refinement as a prior: a maximum a
+        posteriori update; without it each window's velocity rests on that window's events alone.
+    sigma_px : float
+        Event noise (px) weighting the events against the prior.
+    max_steps : int
+        Gauss-Newton steps of the joint refinement.
+    """
+
+    window: float = 0.005
+    window_angle_deg: float | None = 1.0
+    min_window: float = 0.0005
+    narrow_sigma_px: float = 3.0
+    gate_px: float = 3.0
+    loss_scale_px: float = 2.0
+    inlier_px: float = 3.0
+    local_ratio: float = 0.7
+    min_lines: int = 4
+    min_events: int = 60
+    min_inlier_ratio: float = 0.5
+    max_step_deg: float = 3.0
+    max_step_sigma: float = 8.0
+    max_speed_deg_s: float = 3000.0
+    angular_accel: float = 400.0
+    linear_accel: float = 5.0
+    init_sigma_deg: float = 1.0
+    init_sigma_t: float = 0.02
+    init_sigma_omega: float = 2.0
+    init_sigma_v: float = 0.2
+    lost_after: float = 0.03
+    max_coast_sigma_deg: float = 3.0
+    cold_start_every: float = 0.0
+    use_prior: bool = True
+    sigma_px: float = 1.0
+    max_steps: int = 6
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if (f.name == "window_angle_deg" and v is None) or f.name == "use_prior":
+                continue
+            if f.name in ("min_lines", "min_events", "max_steps"):
+                if int(v) != v or v < 1:
+                    raise ValueError(f"TrackOptions.{f.name} must be an integer >= 1, found {v!r}")
+                continue
+            ok = isinstance(v, int | float) and math.isfinite(v) and (v >= 0 if f.name in (
+                "cold_start_every", "linear_accel", "angular_accel", "init_sigma_v", "init_sigma_t",
+                "init_sigma_omega") else v > 0)
+            if not ok:
+                raise ValueError(f"TrackOptions.{f.name} must be a finite number > 0, found {v!r}")
+        for name in ("local_ratio", "min_inlier_ratio"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"TrackOptions.{name} must be in (0, 1], found {getattr(self, name)!r}")
+
+    def updated(self, **changes: Any) -> TrackOptions:
+        """A copy with ``changes`` (validated)."""
+        return replace(self, **changes)
