@@ -48,9 +48,10 @@ class PoseOptions:
     ----------
     gate_px : float
         Association gate (undistorted px) about each projected segment.
-    ambiguity_ratio : float
-        Front-end ratio test; 1.0 keeps the nearest segment (the wall's shapes meet at corners,
-        where the ratio test drops most of the events of short edges).
+    ambiguity_ratio, ambiguity_odds : float
+        Front-end ambiguity tests (distance ratio; likelihood odds where the front-end has that test);
+        1.0 keeps the nearest segment (the wall's shapes meet at corners, where these tests drop most of
+        the events of short edges).
     min_events, min_length_px, min_elongation : int, float, float
         Slice checks of :func:`eventgeom.frontend.build_observations` (a slice per line per window).
     min_support : int
@@ -67,6 +68,7 @@ class PoseOptions:
 
     gate_px: float = 2.5
     ambiguity_ratio: float = 1.0
+    ambiguity_odds: float = 1.0
     min_events: int = 3
     min_length_px: float = 3.0
     min_elongation: float = 2.0
@@ -268,10 +270,14 @@ def _solve(method: str, lines: Any, obs: Any, t0: float, focal: float, prior: Po
 
 
 def _observe(events: EventArray, camera: Any, line_map: Any, pose: Pose, t0: float, opt: PoseOptions) -> Any:
-    from ..frontend import process_window
+    import inspect
 
-    return process_window(events, camera, line_map, pose, None, t0=t0,
-                          associate_options=dict(gate_px=opt.gate_px, ambiguity_ratio=opt.ambiguity_ratio),
+    from ..frontend import associate, process_window
+
+    assoc = dict(gate_px=opt.gate_px, ambiguity_ratio=opt.ambiguity_ratio)
+    if "ambiguity_odds" in inspect.signature(associate).parameters:
+        assoc["ambiguity_odds"] = opt.ambiguity_odds
+    return process_window(events, camera, line_map, pose, None, t0=t0, associate_options=assoc,
                           slice_options=dict(min_events=opt.min_events, min_length_px=opt.min_length_px,
                                              min_elongation=opt.min_elongation))
 
