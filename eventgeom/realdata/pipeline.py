@@ -26,9 +26,9 @@ from ..errors import DegenerateError
 from ..geometry import Pose, Velocity
 from ..io import EcdRecording, EventArray
 
-__all__ = ["METHODS", "ASSOCIATIONS", "WINDOWS_MS", "PoseOptions", "PoseRun", "window_starts", "pose_errors",
-           "behind_plane", "ground_truth_reference", "run_sequence", "write_tum_files", "evo_errors",
-           "register_cli"]
+__all__ = ["METHODS", "ASSOCIATIONS", "WINDOWS_MS", "PoseOptions", "PoseRun", "TrackerRun", "window_starts",
+           "pose_errors", "behind_plane", "ground_truth_reference", "run_sequence", "run_tracker", "write_tum_files",
+           "evo_errors", "write_csv", "register_cli"]
 
 Array = NDArray[np.float64]
 
@@ -376,6 +376,84 @@ def run_sequence(rec: EcdRecording, wmap: Any, width: float, *, association: str
     rot, cen = pose_errors(R, t, R_gt[None], t_gt[None])
     return PoseRun(width, association, methods, t0, R_gt, t_gt, R, t, ok, reliable, mirror, n_lines, n_events,
                    np.where(ok, rot, np.nan), np.where(ok, cen, np.nan), reasons)
+
+
+@dataclass
+class TrackerRun:
+    """The tracker (:func:`eventgeom.track`) on the real events, scored against the ground truth.
+
+    Attributes
+    ----------
+    start : str
+        ``"truth"`` (ground-truth pose at the first window) or ``"cold"`` (no pose: the cold start).
+    width : float
+        Nominal window length (s).
+    track : Track
+        The tracker's result (``times`` (W,), poses, ``status``, ``n_lines``, ``n_used``).
+    rot_deg, centre_cm : ndarray, shape (W,)
+        Errors to the ground truth with the map's camera offset (NaN where lost).
+    lock_on : float
+        Seconds from the first window's start to the first window with a pose (NaN: never).
+    """
+
+    start: str
+    width: float
+    track: Any
+    rot_deg: Array
+    centre_cm: Array
+    lock_on: float
+
+    def summary(self) -> dict[str, Any]:
+        """Medians after lock-on, counts of each status, lock-on time."""
+        st = [s.split(":")[0] for s in self.track.status]
+        has = np.isfinite(self.rot_deg)
+        return dict(start=self.start, window_ms=round(1000 * self.width, 3), windows=len(st),
+                    tracked=st.count("tracked"), reinitialised=st.count("reinitialised"),
+                    coasting=st.count("coasting"), lost=st.count("lost"), lock_on_s=self.lock_on,
+                    med_rot_deg=_q(self.rot_deg[has], 50), p90_rot_deg=_q(self.rot_deg[has], 90),
+                    max_rot_deg=_q(self.rot_deg[has], 100), med_centre_cm=_q(self.centre_cm[has], 50),
+                    p90_centre_cm=_q(self.centre_cm[has], 90),
+                    med_lines=_q(np.asarray(self.track.n_lines, float), 50),
+                    med_events=_q(np.asarray(self.track.n_used, float), 50))
+
+
+def run_tracker(rec: EcdRecording, wmap: Any, width: float, *, start: str = "truth", options: Any = None,
+                progress: bool = False) -> TrackerRun:
+    """Run :func:`eventgeom.track` over ``rec``'s events inside the ground truth's span with the wall map.
+
+    ``start="truth"``: initial pose = the ground truth (with the map's offset) at the first event inside
+    the ground truth's span, zero initial velocity; ``"cold"``: no initial pose (the tracker's cold start).
+    The ground truth is used only to score.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``start``.
+    """
+    from .. import track as _track
+    from ..realdata.wallmap.mapfile import to_linemap
+
+    if start not in ("truth", "cold"):
+        raise ValueError(f"start must be 'truth' or 'cold', found {start!r}")
+    recc = rec.with_camera_offset(wmap.camera_offset)
+    lo, hi = recc.trajectory.time_range
+    ev = rec.events.between(lo, hi)
+    if len(ev) == 0:
+        raise ValueError("the events do not overlap the ground truth")
+    t_start = float(ev.t[0])
+    init = recc.trajectory.pose_at(t_start) if start == "truth" else None
+    tr = _track(ev, rec.camera, to_linemap(wmap), initial_pose=init, window=width, options=options,
+                progress=progress, t_start=t_start)
+    times = np.asarray(tr.times, float)
+    inside = (times >= lo) & (times <= hi)
+    rot = np.full(times.size, np.nan)
+    cen = np.full(times.size, np.nan)
+    if inside.any():
+        Rg, tg = recc.trajectory.poses_at(times[inside])
+        rot[inside], cen[inside] = pose_errors(tr.R[inside], tr.t[inside], Rg, tg)
+    has = np.all(np.isfinite(tr.t), axis=1) & np.array([not s.startswith("coasting") for s in tr.status])
+    lock = float(tr.window_start[np.argmax(has)] - t_start) if has.any() else math.nan
+    return TrackerRun(start, float(width), tr, rot, cen, lock)
 
 
 # ------------------------------------------------------------------------------------------ files, evo

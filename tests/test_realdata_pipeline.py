@@ -1,0 +1,144 @@
+"""Per-window pose on the real events of ``ecd_shapes_rotation`` (skipped without the data).
+
+Bounds come from the measured medians (``notes/realdata-pose.md``: refined 0.60 deg / 0.80 cm with 20 ms
+windows and association at the ground truth, 0.73 deg / 0.92 cm with the front-end's association) with
+a margin for the few windows tested here; the pose held still and the mirror give errors far above them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from eventgeom import Pose
+from eventgeom.paths import DataNotFoundError, dataset_dir
+
+try:
+    DATA = dataset_dir("ecd_shapes_rotation")
+except DataNotFoundError as exc:  # pragma: no cover - depends on the machine
+    pytest.skip(f"real recording absent: {exc}", allow_module_level=True)
+
+from eventgeom.io import load_ecd
+from eventgeom.realdata import pipeline
+from eventgeom.realdata.wallmap import load_map
+
+START, END = 0.1, 0.3  # 10 windows of 20 ms
+
+
+@pytest.fixture(scope="module")
+def rec():
+    return load_ecd(DATA)
+
+
+@pytest.fixture(scope="module")
+def wmap():
+    return load_map()
+
+
+@pytest.fixture(scope="module")
+def truth_run(rec, wmap):
+    return pipeline.run_sequence(rec, wmap, 0.02, association="truth", methods=("refined", "abs_lin"),
+                                 start=START, end=END)
+
+
+@pytest.fixture(scope="module")
+def frontend_run(rec, wmap):
+    return pipeline.run_sequence(rec, wmap, 0.02, association="frontend", methods=("refined",),
+                                 start=START, end=END)
+
+
+def test_pose_errors_of_known_poses():
+    rng = np.random.default_rng(0)
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(20, random_state=1).as_matrix()
+    t = rng.normal(size=(20, 3))
+    ang = rng.uniform(0.1, 5.0, 20)
+    axis = rng.normal(size=(20, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    dR = Rotation.from_rotvec(np.radians(ang)[:, None] * axis).as_matrix()
+    R2 = dR @ R
+    c = -np.einsum("nji,nj->ni", R, t)
+    shift = rng.normal(size=(20, 3)) * 0.01
+    t2 = -np.einsum("nij,nj->ni", R2, c + shift)
+    rot, cen = pipeline.pose_errors(R2, t2, R, t)
+    np.testing.assert_allclose(rot, ang, atol=1e-6)
+    np.testing.assert_allclose(cen, 100 * np.linalg.norm(shift, axis=1), atol=1e-8)
+
+
+def test_window_starts_stay_inside_events_and_ground_truth(rec):
+    lo, hi = rec.trajectory.time_range
+    s = pipeline.window_starts(rec.events, (lo, hi), 0.02)
+    assert s.size == 23 and s[0] >= lo and s[-1] + 0.02 <= rec.events.t[-1] + 1e-12
+    with pytest.raises(ValueError, match="width"):
+        pipeline.window_starts(rec.events, (lo, hi), 0.0)
+
+
+def test_behind_plane_flags_the_mirror(rec, wmap):
+    recc = rec.with_camera_offset(wmap.camera_offset)
+    P = recc.trajectory.pose_at(0.2)
+    assert not pipeline.behind_plane(P, wmap.plane_n, wmap.plane_d)
+    c = -P.R.T @ P.t
+    n = np.asarray(wmap.plane_n)
+    c_m = c - 2 * (n @ c - wmap.plane_d) * n  # reflected through the wall
+    assert pipeline.behind_plane(Pose(P.R, -P.R @ c_m), wmap.plane_n, wmap.plane_d)
+
+
+def test_real_windows_at_truth_association(truth_run, rec, wmap):
+    r = truth_run
+    assert r.t0.size == 10
+    m = r.method_index("refined")
+    assert r.ok[m].sum() >= 9 and not r.mirror.any()
+    # measured on these 10 windows: median 0.52 deg / 0.70 cm, lines 25-30, events 200-260
+    assert np.median(r.rot_deg[m, r.ok[m]]) < 0.9
+    assert np.median(r.centre_cm[m, r.ok[m]]) < 1.3
+    assert np.median(r.lines[m]) >= 18 and np.median(r.events[m]) >= 150
+    ref = pipeline.ground_truth_reference(rec.with_camera_offset(wmap.camera_offset), r.t0)
+    assert np.all(ref["vs_smooth_deg"] < 1.5) and np.all(np.isfinite(ref["still_deg"]))
+    assert np.nanmax(ref["jitter_deg"]) > 0.05  # the motion capture's own roughness is there to compare
+
+
+def test_real_windows_with_the_frontend(frontend_run):
+    r = frontend_run
+    m = r.method_index("refined")
+    assert r.ok[m].sum() >= 9 and r.reliable[m].sum() >= 8 and not r.mirror.any()
+    assert np.median(r.rot_deg[m, r.ok[m]]) < 1.0
+    assert np.median(r.centre_cm[m, r.ok[m]]) < 1.4
+    assert np.nanmax(r.rot_deg[m]) < 3.0  # no divergence over the 0.2 s
+
+
+def test_tum_files_read_by_evo_match_our_errors(truth_run, tmp_path):
+    paths = pipeline.write_tum_files(truth_run, tmp_path)
+    e = pipeline.evo_errors(paths["refined"], paths["groundtruth"])
+    m = truth_run.method_index("refined")
+    ok = truth_run.ok[m]
+    assert e["matched"] == ok.sum()
+    assert e["ape_trans_cm_median"] == pytest.approx(np.median(truth_run.centre_cm[m, ok]), rel=1e-6)
+    assert e["ape_rot_deg_median"] == pytest.approx(np.median(truth_run.rot_deg[m, ok]), rel=1e-4)
+    assert np.isfinite(e["rpe_trans_cm_rmse"]) and np.isfinite(e["rpe_rot_deg_rmse"])
+
+
+def test_cli_writes_its_files(tmp_path, capsys):
+    from eventgeom.cli import main
+
+    out = tmp_path / "out"
+    code = main(["realdata", "track", "--windows", "20", "--methods", "refined", "--association", "truth",
+                 "--start", str(START), "--end", str(START + 0.06), "--out", str(out)])
+    assert code == 0
+    for name in ("per_window.csv", "summary.csv", "evo.csv", "real_pose_window_sizes.png",
+                 "real_pose_error_truth_20ms.png", "real_pose_events_truth_20ms.png"):
+        assert (out / name).is_file(), name
+    assert (out / "tum" / "refined_truth_20ms.tum").is_file()
+    text = (out / "per_window.csv").read_text().splitlines()
+    assert text[0].startswith("association,window_ms,method,t0") and len(text) == 1 + 3
+
+
+def test_cli_user_errors_exit_2(tmp_path, capsys):
+    from eventgeom.cli import main
+
+    assert main(["realdata", "track", "--methods", "nope", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nope" in err[0]
+    assert main(["realdata", "track", "--windows", "0", "--out", str(tmp_path)]) == 2
+    assert main(["realdata", "track", "--sequence", "poster_6dof", "--out", str(tmp_path)]) == 2
+    assert "fetch" in capsys.readouterr().err
