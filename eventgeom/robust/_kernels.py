@@ -13,8 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..solvers._kernels import jit
+from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
-__all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals"]
+__all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "slice_score",
+           "slice_scores", "sample_candidates", "pose_search", "pose_gauss_newton"]
 
 
 @jit
@@ -189,3 +191,297 @@ def velocity_event_residuals(A0, M0, es, h, tau, w, v, f2):  # pragma: no cover 
     ok = np.empty(E, np.bool_)
     _velocity_r2(A0, M0, es, h, tau, w, v, f2, r2, ok)
     return r2, ok
+
+
+# ---------------------------------------------------------------------------- pose: compiled search
+@jit
+def _slice_sse(R, t, d, m, G, hb, f2):  # pragma: no cover - compiled
+    """Sum of squared pixel distances of a slice's events to the line ``(d, m)`` under ``(R, t)``
+    (``|G l|^2 / |l_xy|^2`` times ``f2``, ``G' G`` the slice's event scatter) and whether the slice's
+    mean bearing ``hb`` sees the line in front (``hb . (a x l) > 0``)."""
+    a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
+    a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
+    a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
+    l0 = R[0, 0] * m[0] + R[0, 1] * m[1] + R[0, 2] * m[2] + t[1] * a2 - t[2] * a1
+    l1 = R[1, 0] * m[0] + R[1, 1] * m[1] + R[1, 2] * m[2] + t[2] * a0 - t[0] * a2
+    l2 = R[2, 0] * m[0] + R[2, 1] * m[1] + R[2, 2] * m[2] + t[0] * a1 - t[1] * a0
+    rho2 = l0 * l0 + l1 * l1
+    q = 0.0
+    for i in range(3):
+        g = G[i, 0] * l0 + G[i, 1] * l1 + G[i, 2] * l2
+        q += g * g
+    sse = f2 * q / rho2 if rho2 > 0.0 else np.inf
+    c0 = a1 * l2 - a2 * l1
+    c1 = a2 * l0 - a0 * l2
+    c2 = a0 * l1 - a1 * l0
+    front = hb[0] * c0 + hb[1] * c1 + hb[2] * c2 > 0.0
+    return sse, front
+
+
+@jit
+def slice_score(D, Mo, sl, G, hb, cnt, R, t, thr2, f2, inl):  # pragma: no cover - compiled
+    """MSAC score over slices of one pose: a slice is an inlier (``inl[s]``) when it sees its line in
+    front and its events' mean squared pixel distance is below ``thr2``; an inlier adds its squared
+    distances, any other slice ``thr2`` per event. Returns ``(score, inlier count)``."""
+    total = 0.0
+    n_in = 0
+    for s in range(sl.shape[0]):
+        inl[s] = False
+        if cnt[s] <= 0.0:
+            continue
+        sse, front = _slice_sse(R, t, D[sl[s]], Mo[sl[s]], G[s], hb[s], f2)
+        if front and sse < thr2 * cnt[s]:
+            inl[s] = True
+            total += sse
+            n_in += 1
+        else:
+            total += thr2 * cnt[s]
+    return total, n_in
+
+
+@jit
+def _sample_translation(R, D, Mo, sl, G, smp):  # pragma: no cover - compiled
+    """Least-squares ``t`` of a minimal sample's three slices under ``R``: the rows
+    ``(G_s,i x a_s) . t = G_s,i . b_s`` (``a = R d``, ``b = R m``) of each slice's scatter root; NaN
+    when the system is singular."""
+    N = np.zeros((3, 3))
+    g = np.zeros(3)
+    A = np.empty(3)
+    for k in range(3):
+        s = smp[k]
+        d, m = D[sl[s]], Mo[sl[s]]
+        a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
+        a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
+        a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
+        b0 = R[0, 0] * m[0] + R[0, 1] * m[1] + R[0, 2] * m[2]
+        b1 = R[1, 0] * m[0] + R[1, 1] * m[1] + R[1, 2] * m[2]
+        b2 = R[2, 0] * m[0] + R[2, 1] * m[1] + R[2, 2] * m[2]
+        for i in range(3):
+            Gi = G[s, i]
+            A[0] = Gi[1] * a2 - Gi[2] * a1
+            A[1] = Gi[2] * a0 - Gi[0] * a2
+            A[2] = Gi[0] * a1 - Gi[1] * a0
+            y = Gi[0] * b0 + Gi[1] * b1 + Gi[2] * b2
+            for j in range(3):
+                g[j] += A[j] * y
+                for q in range(3):
+                    N[j, q] += A[j] * A[q]
+    tr = N[0, 0] + N[1, 1] + N[2, 2]
+    for i in range(3):
+        N[i, i] += 1e-14 * tr + 1e-300
+    return _solve3(N, g)
+
+
+@jit
+def _degenerate(li, par, cop, dn, tol):  # pragma: no cover - compiled
+    """Three lines all parallel, or concurrent (pairwise coplanar, directions not in one plane)."""
+    i, j, k = li[0], li[1], li[2]
+    if par[i, j] and par[i, k]:
+        return True
+    if cop[i, j] and cop[i, k] and cop[j, k]:
+        det = (dn[i, 0] * (dn[j, 1] * dn[k, 2] - dn[j, 2] * dn[k, 1])
+               - dn[i, 1] * (dn[j, 0] * dn[k, 2] - dn[j, 2] * dn[k, 0])
+               + dn[i, 2] * (dn[j, 0] * dn[k, 1] - dn[j, 1] * dn[k, 0]))
+        return abs(det) > tol
+    return False
+
+
+@jit
+def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_tol, thr2, f2,
+                screen, best_score):  # pragma: no cover - compiled
+    """One batch of the robust pose search: ``n_want`` minimal samples drawn from the uniform numbers
+    ``u`` (M, 3) over ``pool`` (usable slices; triples repeating a line are redrawn), degenerate
+    triples skipped, every real rotation of :func:`p3l_rotations` with its sample's translation
+    scored by :func:`slice_score` unless its lower bound (slices failing the orthogonality screen
+    ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers) is already no better than
+    ``best_score``. Returns the batch's best ``R, t, score, n_in`` and the counts ``drawn, skipped,
+    tried`` (candidates scored) and ``screened`` (rejected by the bound)."""
+    S = sl.shape[0]
+    P = pool.shape[0]
+    smp = np.empty(3, dtype=np.int64)
+    li = np.empty(3, dtype=np.int64)
+    n3 = np.empty((3, 3))
+    d3 = np.empty((3, 3))
+    Rk = np.empty((8, 3, 3))
+    work = np.empty(P3L_WORK)
+    iwork = np.empty(P3L_WORK, dtype=np.int64)
+    inl = np.empty(S, dtype=np.bool_)
+    best_R = np.eye(3)
+    best_t = np.zeros(3)
+    best = np.inf
+    best_n = 0
+    drawn = skipped = tried = screened = 0
+    thr2n = screen * thr2 / f2
+    r = 0
+    while drawn < n_want and r < u.shape[0]:
+        for k in range(3):
+            smp[k] = pool[min(int(u[r, k] * P), P - 1)]
+            li[k] = sl[smp[k]]
+        r += 1
+        if li[0] == li[1] or li[0] == li[2] or li[1] == li[2]:
+            continue
+        drawn += 1
+        if _degenerate(li, par, cop, dn, deg_tol):
+            skipped += 1
+            continue
+        for k in range(3):
+            for j in range(3):
+                n3[k, j] = N[smp[k], j]
+                d3[k, j] = D[li[k], j]
+        nr = _p3l(n3, d3, Rk, work, iwork)
+        for q in range(nr):
+            R = Rk[q]
+            bound = min(best, best_score)
+            lb = 0.0
+            for s in range(S):
+                if cnt[s] <= 0.0:
+                    continue
+                d = D[sl[s]]
+                a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
+                a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
+                a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
+                o = N[s, 0] * a0 + N[s, 1] * a1 + N[s, 2] * a2
+                w0 = W[s, 0, 0] * a0 + W[s, 1, 0] * a1 + W[s, 2, 0] * a2
+                w1 = W[s, 0, 1] * a0 + W[s, 1, 1] * a1 + W[s, 2, 1] * a2
+                if o * o > thr2n * cnt[s] * (w0 * w0 + w1 * w1):
+                    lb += thr2 * cnt[s]
+                    if lb >= bound:
+                        break
+            if lb >= bound:
+                screened += 1
+                continue
+            t = _sample_translation(R, D, Mo, sl, G, smp)
+            if not (np.isfinite(t[0]) and np.isfinite(t[1]) and np.isfinite(t[2])):
+                continue
+            tried += 1
+            sc, n_in = slice_score(D, Mo, sl, G, hb, cnt, R, t, thr2, f2, inl)
+            if sc < best:
+                best, best_n = sc, n_in
+                best_R[:, :] = R
+                best_t[:] = t
+    return best_R, best_t, best, best_n, drawn, skipped, tried, screened
+
+
+@jit
+def pose_gauss_newton(D, Mo, sl, G, inl, R, t, f, steps):  # pragma: no cover - compiled
+    """Gauss-Newton on the squared pixel distances of the events of the slices ``inl`` to their
+    projected lines (each slice's events summed exactly by its 3 rows ``f G_s l / |l_xy|``), left
+    perturbation ``R <- exp([delta]x) R``, ``t <- t + dt``. Returns ``R, t``, the cost and
+    ``J'J`` (6, 6) at the result (pixels^2)."""
+    S = sl.shape[0]
+    R = R.copy()
+    t = t.copy()
+    JtJ = np.zeros((6, 6))
+    g = np.zeros(6)
+    Jl = np.empty((3, 6))
+    Jr = np.empty((3, 6))
+    a = np.empty(3)
+    b = np.empty(3)
+    cost = np.inf
+    R_prev, t_prev = R.copy(), t.copy()
+    for it in range(steps + 1):
+        for i in range(6):
+            g[i] = 0.0
+            for j in range(6):
+                JtJ[i, j] = 0.0
+        c = 0.0
+        for s in range(S):
+            if not inl[s]:
+                continue
+            d, m = D[sl[s]], Mo[sl[s]]
+            for i in range(3):
+                a[i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
+                b[i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+            l0 = b[0] + t[1] * a[2] - t[2] * a[1]
+            l1 = b[1] + t[2] * a[0] - t[0] * a[2]
+            l2 = b[2] + t[0] * a[1] - t[1] * a[0]
+            # dl / d(delta) = -[b]x - [t]x [a]x ; dl / dt = -[a]x
+            ta = t[0] * a[0] + t[1] * a[1] + t[2] * a[2]
+            for i in range(3):
+                for j in range(3):
+                    Jl[i, j] = (ta if i == j else 0.0) - a[i] * t[j]  # -[t]x [a]x = (t.a) I - a t'
+            Jl[0, 1] += b[2]
+            Jl[0, 2] -= b[1]
+            Jl[1, 0] -= b[2]
+            Jl[1, 2] += b[0]
+            Jl[2, 0] += b[1]
+            Jl[2, 1] -= b[0]
+            Jl[0, 3], Jl[0, 4], Jl[0, 5] = 0.0, a[2], -a[1]
+            Jl[1, 3], Jl[1, 4], Jl[1, 5] = -a[2], 0.0, a[0]
+            Jl[2, 3], Jl[2, 4], Jl[2, 5] = a[1], -a[0], 0.0
+            rho2 = l0 * l0 + l1 * l1
+            rho = np.sqrt(rho2)
+            Gs = G[s]
+            for i in range(3):
+                gl = Gs[i, 0] * l0 + Gs[i, 1] * l1 + Gs[i, 2] * l2
+                ri = f * gl / rho
+                c += ri * ri
+                for j in range(6):
+                    dgl = Gs[i, 0] * Jl[0, j] + Gs[i, 1] * Jl[1, j] + Gs[i, 2] * Jl[2, j]
+                    drho = (l0 * Jl[0, j] + l1 * Jl[1, j]) / rho
+                    Jr[i, j] = f * (dgl / rho - gl * drho / rho2)
+                for j in range(6):
+                    g[j] += Jr[i, j] * ri
+                    for k in range(6):
+                        JtJ[j, k] += Jr[i, j] * Jr[i, k]
+        if it > 0 and not c < cost:  # no decrease: back to the previous point
+            R, t = R_prev, t_prev
+            break
+        if it > 0 and c > (1.0 - 1e-10) * cost:
+            cost = c
+            break
+        cost = c
+        if it == steps:
+            break
+        Nm = JtJ.copy()
+        tr = 0.0
+        for i in range(6):
+            tr += Nm[i, i]
+        for i in range(6):
+            Nm[i, i] += 1e-12 * tr + 1e-300
+        dx = np.linalg.solve(Nm, -g)
+        R_prev, t_prev = R.copy(), t.copy()
+        R = _exp_left(dx[:3].copy(), R)
+        for i in range(3):
+            t[i] += dx[3 + i]
+    return R, t, cost, JtJ
+
+
+@jit
+def sample_candidates(D, Mo, sl, N, G, samples):  # pragma: no cover - compiled
+    """Every real rotation of each minimal sample (B, 3) (:func:`p3l_rotations`) with its sample's
+    translation: ``R`` (K, 3, 3), ``t`` (K, 3) (non-finite translations dropped)."""
+    B = samples.shape[0]
+    Rs = np.empty((8 * B, 3, 3))
+    ts = np.empty((8 * B, 3))
+    n3 = np.empty((3, 3))
+    d3 = np.empty((3, 3))
+    Rk = np.empty((8, 3, 3))
+    work = np.empty(P3L_WORK)
+    iwork = np.empty(P3L_WORK, dtype=np.int64)
+    K = 0
+    for b in range(B):
+        for k in range(3):
+            for j in range(3):
+                n3[k, j] = N[samples[b, k], j]
+                d3[k, j] = D[sl[samples[b, k]], j]
+        nr = _p3l(n3, d3, Rk, work, iwork)
+        for q in range(nr):
+            t = _sample_translation(Rk[q], D, Mo, sl, G, samples[b])
+            if np.isfinite(t[0]) and np.isfinite(t[1]) and np.isfinite(t[2]):
+                Rs[K] = Rk[q]
+                ts[K] = t
+                K += 1
+    return Rs[:K].copy(), ts[:K].copy()
+
+
+@jit
+def slice_scores(D, Mo, sl, G, hb, cnt, Rs, ts, thr2, f2):  # pragma: no cover - compiled
+    """:func:`slice_score` of every candidate ``Rs`` (K, 3, 3), ``ts`` (K, 3): scores (K,), inlier counts (K,)."""
+    K = Rs.shape[0]
+    out = np.empty(K)
+    n_in = np.zeros(K, np.int64)
+    inl = np.empty(sl.shape[0], dtype=np.bool_)
+    for k in range(K):
+        out[k], n_in[k] = slice_score(D, Mo, sl, G, hb, cnt, Rs[k], ts[k], thr2, f2, inl)
+    return out, n_in

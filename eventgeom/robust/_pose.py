@@ -1,10 +1,12 @@
-"""Robust absolute pose from one instant's slices: :func:`estimate_pose` (LO-MSAC over the batched
-minimal solver :func:`~eventgeom.solvers.abs_pol_minimal_batch`).
+"""Robust absolute pose from one instant's slices: :func:`estimate_pose` (LO-MSAC, compiled search).
 
-Data units are slices (one line at one instant); a minimal sample is 3 slices of 3 distinct lines.
-Candidates are scored by every event's distance to its projected line in pixels (normalised distance
-times ``focal``), events behind the camera counting as outliers; a slice is an inlier when most of its
-events are. Local optimisation: Gauss-Newton on the pose cost of the inlier slices.
+Data units are slices (one line at one instant); a minimal sample is 3 slices of 3 distinct lines,
+solved by :func:`~eventgeom.solvers._numba.abs_pol.p3l_rotations` (the orthogonality of the three
+slices as one degree-8 polynomial) with a translation from the sample's events. Candidates are scored
+by the events' squared distance to their projected line in pixels (normalised distance times
+``focal``), summed per slice exactly from its event scatter; a slice is an inlier when its events' RMS
+distance is below the threshold and it sees its line in front of the camera. Local optimisation:
+Gauss-Newton on the inlier slices' event distances (pixels).
 Conventions: ``X_c = R X_w + t``; bearings ``(x, y, 1)``. Measurements: ``notes/robust.md``.
 """
 
@@ -17,11 +19,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DegenerateError
-from ..geometry import Pose, so3_exp
+from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ..solvers import abs_pol_minimal_batch
-from ..solvers._common import ORTH_WEIGHT, _residuals_jacobian, check_problem, usable_slices
+from ..solvers._common import check_problem, usable_slices
+from ..solvers._numba.abs_pol import pol_slice_arrays
 from ..solvers._verdict import pose_verdict
 from . import _kernels
 from ._ransac import DEFAULT_SEED, RansacOptions, RansacResult, ransac
@@ -41,7 +43,11 @@ ROTATION_BOUND_FOUND_DEG = 2.0
 #: below this (relative to their moments) are coplanar.
 PARALLEL_TOL = 1e-6
 #: Gauss-Newton steps of one local optimisation (converged to ~1e-6 deg after 3 from a minimal pose).
-GN_STEPS = 4
+GN_STEPS = 6
+#: Orthogonality screen of a candidate rotation (before its translation and score): a slice with
+#: ``(n . R d)^2 > SCREEN thr^2 / f^2 k |W' R d|^2`` cannot be a pixel inlier (first-order bound of the
+#: event-plane normal's deviation for ``k`` events within ``thr``: factor 2, times 4 for margin).
+SCREEN = 8.0
 
 
 class PoseEstimator:
@@ -53,7 +59,7 @@ class PoseEstimator:
     obs : Observations
         One instant (slices of one window).
     threshold_px : float
-        Inlier threshold of an event's distance to its projected line (pixels).
+        Inlier threshold of a slice's RMS event distance to its projected line (pixels).
     focal : float
         Focal length (pixels) turning normalised distances into pixels.
     """
@@ -62,16 +68,28 @@ class PoseEstimator:
 
     def __init__(self, lines: Lines3D, obs: Observations, threshold_px: float, focal: float) -> None:
         self.lines, self.obs = lines, obs
-        self.num_data = obs.n_slices
-        self.thr2, self.f2 = float(threshold_px) ** 2, float(focal) ** 2
+        self.num_data = S = obs.n_slices
+        self.thr2, self.f2, self.focal = float(threshold_px) ** 2, float(focal) ** 2, float(focal)
         self.pool = np.flatnonzero(usable_slices(obs) & (obs.events_per_slice() >= 2))
+        _, _, _, G, W, resid, dof = pol_slice_arrays(lines.d, lines.m, obs.slice_line, obs.slice_normal,
+                                                      obs.event_slice, obs.event_bearing, np.arange(S), False)[:7]
+        self.G, self.W, self.fit_resid, self.fit_dof = G, W, resid, dof
+        self.cnt = np.bincount(obs.event_slice, minlength=S).astype(float)
+        hsum = np.stack([np.bincount(obs.event_slice, weights=obs.event_bearing[:, i], minlength=S)
+                         for i in range(3)], axis=1)
+        self.hbar = hsum / np.maximum(self.cnt, 1.0)[:, None]
+        self.D = np.ascontiguousarray(lines.d, dtype=float)
+        self.Mo = np.ascontiguousarray(lines.m, dtype=float)
+        self.N = np.ascontiguousarray(obs.slice_normal, dtype=float)
+        self.sl = np.ascontiguousarray(obs.slice_line, dtype=np.int64)
         self._args = (lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing)
         self._pair_tables()
+        self.n_pool_lines = int(np.unique(self.sl[self.pool]).size)
 
     def draw_samples(self, rng: np.random.Generator, n: int) -> tuple[NDArray[np.int64], int]:
         """Triples of usable slices of distinct lines; triples of parallel or concurrent lines are skipped."""
-        pool, sl = self.pool, self.obs.slice_line
-        if np.unique(sl[pool]).size < 3:
+        pool, sl = self.pool, self.sl
+        if self.n_pool_lines < 3:
             return np.zeros((0, 3), np.int64), n
         out = np.zeros((0, 3), np.int64)
         for _ in range(20):  # rejection of repeated lines; a few rounds suffice
@@ -101,63 +119,86 @@ class PoseEstimator:
         """Pairwise parallel and coplanar flags of the lines (L, L), once."""
         d, m = self.lines.d, self.lines.m
         nd = np.linalg.norm(d, axis=1)
-        self._dn = d / nd[:, None]
+        self._dn = np.ascontiguousarray(d / nd[:, None])
         mn = m / nd[:, None]
         self._parallel = np.linalg.norm(np.cross(self._dn[:, None], self._dn[None]), axis=-1) < PARALLEL_TOL
         scale = 1.0 + np.max(np.linalg.norm(mn, axis=1))
         self._coplanar = np.abs(self._dn @ mn.T + mn @ self._dn.T) < PARALLEL_TOL * scale
 
     def generate_models(self, samples: NDArray[np.int64]) -> tuple[Array, Array]:
-        """Every valid candidate ``(R (K, 3, 3), t (K, 3))`` of the batched minimal solver."""
-        res = abs_pol_minimal_batch(self.lines, self.obs, samples)
-        ok = res.valid & np.all(np.isfinite(res.t), axis=-1)
-        return np.ascontiguousarray(res.R[ok]), np.ascontiguousarray(res.t[ok])
+        """Every real rotation of each sample with its sample's translation ``(R (K, 3, 3), t (K, 3))``."""
+        return _kernels.sample_candidates(self.D, self.Mo, self.sl, self.N, self.G,
+                                          np.ascontiguousarray(samples, dtype=np.int64))
 
     def score_models(self, models: tuple[Array, Array]) -> tuple[Array, NDArray[np.int64]]:
-        return _kernels.score_poses(*self._args, models[0], models[1], self.thr2, self.f2, 0.5)
+        return _kernels.slice_scores(self.D, self.Mo, self.sl, self.G, self.hbar, self.cnt,
+                                     np.ascontiguousarray(models[0]), np.ascontiguousarray(models[1]),
+                                     self.thr2, self.f2)
+
+    def search_batch(self, rng: np.random.Generator, n: int, best_score: float
+                     ) -> tuple[tuple[Array, Array] | None, float, int, int, int, int]:
+        """``n`` samples drawn, solved and scored in one compiled call (candidates whose lower bound
+        cannot beat ``best_score`` are not scored). Returns the batch's best model (None if no
+        candidate), its score and inlier count, and the samples drawn, skipped and candidates scored."""
+        if self.n_pool_lines < 3:
+            return None, math.inf, 0, n, n, 0
+        drawn = skipped = tried = 0
+        best: tuple[Array, Array] | None = None
+        best_s, best_n = math.inf, 0
+        for _ in range(20):  # redraws of triples repeating a line: a few rounds suffice
+            u = rng.random((2 * (n - drawn) + 8, 3))
+            R, t, sc, n_in, dr, sk, tr, _ = _kernels.pose_search(
+                u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.W, self.hbar, self.cnt,
+                self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, SCREEN,
+                min(best_score, best_s))
+            drawn, skipped, tried = drawn + dr, skipped + sk, tried + tr
+            if sc < best_s:
+                best, best_s, best_n = (R, t), sc, n_in
+            if drawn >= n:
+                break
+        return best, best_s, best_n, n, skipped + (n - drawn), tried
 
     def event_inliers(self, model: tuple[Array, Array]) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
-        """Squared pixel residuals (E,), event inlier mask (E,) (within the threshold, in front) and
-        slice inlier mask (S,) (more than half of its events)."""
+        """Squared pixel residuals (E,), event inlier mask (E,) (within the threshold, in front, of an
+        inlier slice) and slice inlier mask (S,)."""
         r2, front = _kernels.event_residuals(*self._args, np.ascontiguousarray(model[0]),
                                              np.ascontiguousarray(model[1]), self.f2)
-        ev = front & (r2 < self.thr2)
-        es = self.obs.event_slice
-        cnt = np.bincount(es, minlength=self.num_data)
-        sl = np.bincount(es, weights=ev, minlength=self.num_data) > 0.5 * cnt
-        return r2, ev & sl[es], sl & (cnt > 0)
+        sl = self.score_model(model)[1]
+        ev = front & (r2 < self.thr2) & sl[self.obs.event_slice]
+        return r2, ev, sl
 
     def score_model(self, model: tuple[Array, Array]) -> tuple[float, NDArray[np.bool_]]:
-        s, _ = _kernels.score_poses(*self._args, np.ascontiguousarray(model[0])[None],
-                                    np.ascontiguousarray(model[1])[None], self.thr2, self.f2, 0.5)
-        return float(s[0]), self.event_inliers(model)[2]
+        inl = np.zeros(self.num_data, bool)
+        s, _ = _kernels.slice_score(self.D, self.Mo, self.sl, self.G, self.hbar, self.cnt,
+                                    np.ascontiguousarray(model[0], dtype=float),
+                                    np.ascontiguousarray(model[1], dtype=float), self.thr2, self.f2, inl)
+        return float(s), inl
 
     def refine_model(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> tuple[Array, Array]:
-        """Gauss-Newton on the solvers' pose cost (:func:`~eventgeom.solvers.refine_pose`'s residuals and
-        Jacobian, compiled) restricted to the rows of the inlier slices; the start when it does not
-        improve. (``refine_pose`` itself, scipy's LM, costs ~10x more per call here.)"""
-        if np.unique(self.obs.slice_line[inliers]).size < 3:
+        """Gauss-Newton (compiled) on the pixel distances of the inlier slices' events; the start when
+        it does not improve."""
+        if np.unique(self.sl[inliers]).size < 3:
             return model
-        rows = np.concatenate([inliers[self.obs.event_slice], inliers])
-        R, t = np.asarray(model[0], float), np.asarray(model[1], float)
-        r, J = _residuals_jacobian(self.lines, self.obs, R, t, ORTH_WEIGHT)
-        cost = float(r[rows] @ r[rows])
-        for _ in range(GN_STEPS):
-            Jr, rr = J[rows], r[rows]
-            try:
-                dx = -np.linalg.solve(Jr.T @ Jr + 1e-12 * np.eye(6), Jr.T @ rr)
-            except np.linalg.LinAlgError:
-                break
-            R1, t1 = so3_exp(dx[:3]) @ R, t + dx[3:]
-            r1, J1 = _residuals_jacobian(self.lines, self.obs, R1, t1, ORTH_WEIGHT)
-            c1 = float(r1[rows] @ r1[rows])
-            if not c1 < cost:
-                break
-            converged = c1 > (1.0 - 1e-8) * cost
-            R, t, r, J, cost = R1, t1, r1, J1, c1
-            if converged:
-                break
+        R, t, _, _ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
+                                                np.ascontiguousarray(model[0], dtype=float),
+                                                np.ascontiguousarray(model[1], dtype=float), self.focal, GN_STEPS)
         return R, t
+
+    def rotation_bound_deg(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> float:
+        """3-sigma rotation bound (degrees) of ``sigma^2 (J'J)^-1`` on the inlier slices' events (as
+        :func:`~eventgeom.solvers._verdict.pose_verdict`: ``sigma^2`` the larger of the residual and
+        the plane fits' noise estimates)."""
+        _, _, cost, JtJ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
+                                                     np.ascontiguousarray(model[0], dtype=float),
+                                                     np.ascontiguousarray(model[1], dtype=float), self.focal, 0)
+        E = float(self.cnt[inliers].sum())
+        s2_fit = self.f2 * float(self.fit_resid[inliers].sum()) / max(float(np.maximum(self.fit_dof[inliers], 0).sum()), 1.0)
+        s2 = max(cost / max(E - 6.0, 1.0), s2_fit, 1e-12)
+        w, V = np.linalg.eigh(JtJ)
+        if not np.all(np.isfinite(w)) or w[0] <= 1e-13 * max(w[-1], 1e-300):
+            return math.inf
+        cov = s2 * (V / w) @ V.T
+        return float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
 
 
 def _check(lines: Any, obs: Any, threshold_px: float, focal: float, prior: Any) -> None:
@@ -210,7 +251,7 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
     _check(lines, obs, threshold_px, focal, prior)
     opt = RansacOptions(**{**(options or RansacOptions()).__dict__, "threshold": float(threshold_px)})
     est = PoseEstimator(lines, obs, threshold_px, focal)
-    if np.unique(obs.slice_line[est.pool]).size < 3:
+    if est.n_pool_lines < 3:
         raise DegenerateError("estimate_pose: fewer than 3 lines with slices whose events determine an event plane")
     gen = rng if rng is not None else np.random.default_rng(DEFAULT_SEED)
     out = ransac(est, opt, gen, None if prior is None else (prior.R, prior.t))
@@ -232,12 +273,12 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
         return none(f"best pose has {n_in} inlier slices, fewer than the minimum {need}", {"n_inliers": n_in})
     if n_lines < MIN_LINES_FOUND:
         return none(f"best pose's inliers are of {n_lines} lines, fewer than {MIN_LINES_FOUND}")
+    rb = est.rotation_bound_deg(out.model, sl)
+    detail = {"rms_px": float(np.sqrt(np.mean(r2[ev]))) if ev.any() else math.inf, "rotation_bound_deg": rb,
+              "n_inliers": n_in, "prior_score": out.prior_score}
+    if not rb <= ROTATION_BOUND_FOUND_DEG:
+        return none(f"best pose's 3-sigma rotation bound {rb:.3g} deg exceeds {ROTATION_BOUND_FOUND_DEG} deg", detail)
     pose = Pose(out.model[0], out.model[1])
-    sub = obs.select(sl)
-    verdict = pose_verdict(lines, sub, pose, 1.0)
-    detail = {"rms_px": float(np.sqrt(np.mean(r2[ev]))), "rotation_bound_deg": verdict.rotation_bound_deg,
-              "reasons": verdict.reasons, "n_inliers": n_in, "prior_score": out.prior_score}
-    if not verdict.rotation_bound_deg <= ROTATION_BOUND_FOUND_DEG:
-        return none(f"best pose's 3-sigma rotation bound {verdict.rotation_bound_deg:.3g} deg exceeds "
-                    f"{ROTATION_BOUND_FOUND_DEG} deg", detail)
+    verdict = pose_verdict(lines, obs.select(sl), pose, 1.0)
+    detail["reasons"] = verdict.reasons
     return RansacResult(pose, sl, ev, out.score, reliable=verdict.reliable, detail=detail, **stats)

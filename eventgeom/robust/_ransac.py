@@ -150,7 +150,8 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
     """LO-MSAC over ``estimator`` (protocol :class:`~._estimator.Estimator`).
 
     ``prior`` (a model) is scored first. Samples are drawn ``options.batch_size`` at a time and solved
-    together; the best candidate of a batch that beats the best so far is refined on its inliers and
+    together (by the estimator's ``search_batch(rng, n, best_score) -> (model, score, n_inliers, drawn,
+    skipped, scored)`` when it has one: draw, solve and score fused, only the batch's best returned); the best candidate of a batch that beats the best so far is refined on its inliers and
     re-scored (``lo_rounds`` times, while it improves and its inliers change); the iteration count
     adapts to the best inlier count. Returns a :class:`DriverOutput` (model None when no candidate had any inlier).
     """
@@ -181,6 +182,7 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         out.models_tried += 1
         if np.isfinite(s0):
             local_opt(prior, s0, inl0)
+    search = getattr(estimator, "search_batch", None)
     limit = opt.max_iterations
     if out.model is not None:
         limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
@@ -189,20 +191,28 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         # the first batch no larger than min_iterations: an easy problem stops after it
         want = min(opt.batch_size if out.iterations else min(opt.batch_size, opt.min_iterations),
                    limit - out.iterations)
-        samples, skipped = estimator.draw_samples(gen, want)
-        out.iterations += want
-        out.models_skipped += skipped
-        if len(samples) == 0:
-            continue
-        models = estimator.generate_models(samples)
-        if len(models[0]) == 0:
-            continue
-        scores, n_in = estimator.score_models(models)
-        out.models_tried += len(scores)
-        i = int(np.argmin(scores))
-        if not (scores[i] < out.score and n_in[i] >= k):
-            continue
-        model = tuple(x[i] for x in models)
+        if search is not None:  # the estimator's fused (compiled) draw-solve-score of one batch
+            model, best, n_best, drawn, skipped, tried = search(gen, want, out.score)
+            out.iterations += drawn
+            out.models_skipped += skipped
+            out.models_tried += tried
+            if model is None or not (best < out.score and n_best >= k):
+                continue
+        else:
+            samples, skipped = estimator.draw_samples(gen, want)
+            out.iterations += want
+            out.models_skipped += skipped
+            if len(samples) == 0:
+                continue
+            models = estimator.generate_models(samples)
+            if len(models[0]) == 0:
+                continue
+            scores, n_in = estimator.score_models(models)
+            out.models_tried += len(scores)
+            i = int(np.argmin(scores))
+            if not (scores[i] < out.score and n_in[i] >= k):
+                continue
+            model = tuple(x[i] for x in models)
         s1, inl1 = estimator.score_model(model)
         local_opt(model, s1, inl1)
         limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
