@@ -30,6 +30,8 @@ Array = NDArray[np.float64]
 STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = (_kernels.STATUS_ASSIGNED, _kernels.STATUS_CLUTTER,
                                                      _kernels.STATUS_AMBIGUOUS)
 MAX_KNOTS = 129
+#: the first of the two passes (``refine``) runs on at most about this many events (a regular subsample)
+REFINE_SAMPLE = 16384
 #: a segment has a dominant polarity when >= POLARITY_PURITY of its >= POLARITY_MIN_EVENTS single-candidate
 #: events share it
 POLARITY_PURITY, POLARITY_MIN_EVENTS = 0.9, 20
@@ -115,14 +117,29 @@ def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Veloc
     n = cov.shape[0]
     eps = 1e-6
     J = np.empty((n, K, L, 4))
-    base = np.concatenate([A, B], axis=-1)
+    P, Q = (np.ascontiguousarray(X) for X in line_map.endpoints)
+    Kc = camera.K
+    kc = np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]])
+    tau = np.ascontiguousarray(tk - float(t0))
+    Aj, Bj, vj = np.empty((K, L, 2)), np.empty((K, L, 2)), np.empty((K, L), np.bool_)
+    c, s = np.cos(eps), np.sin(eps)
     for j in range(n):
-        d = np.zeros(12)
-        d[j] = eps
-        p = Pose(so3_exp(d[:3]) @ pose.R, pose.t + d[3:6])
-        v = Velocity(velocity.omega + d[6:9], velocity.v + d[9:12])
-        Aj, Bj, _ = project_segments(line_map, camera, p, v, t0, tk, near)
-        J[j] = (np.concatenate([Aj, Bj], axis=-1) - base) / eps
+        R, tv, om, v = pose.R, pose.t, velocity.omega, velocity.v
+        if j < 3:  # exp(eps [e_j]x) R
+            E = np.eye(3)
+            p, q = (j + 1) % 3, (j + 2) % 3
+            E[p, p] = E[q, q] = c
+            E[q, p], E[p, q] = s, -s
+            R = E @ R
+        elif j < 6:
+            tv = tv + eps * np.eye(3)[j - 3]
+        elif j < 9:
+            om = om + eps * np.eye(3)[j - 6]
+        else:
+            v = v + eps * np.eye(3)[j - 9]
+        _kernels.project_knots(R, tv, om, v, tau, P, Q, kc, float(near), Aj, Bj, vj)
+        J[j, ..., :2] = (Aj - A) / eps
+        J[j, ..., 2:] = (Bj - B) / eps
     Jf = J.reshape(n, -1)
     var = np.einsum("ip,ij,jp->p", Jf, cov, Jf).reshape(K, L, 2, 2).sum(axis=-1)  # per endpoint: trace
     std = np.sqrt(np.maximum(var.max(axis=-1), 0.0))
@@ -131,18 +148,20 @@ def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Veloc
     return np.sqrt(gate_px ** 2 + (k_sigma * s) ** 2)
 
 
-def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt: float, A: Array, B: Array,
+def _decide(ev: tuple, tab: Any, grid: tuple | None, ta: float, inv_dt: float, A: Array, B: Array,
             vis: NDArray[np.bool_], gate: Array, polarity: bool, ratio: float, L: int, noise_px: float,
             log_odds: float) -> tuple[NDArray[np.int64], Array, NDArray[np.int8]]:
-    """One association pass: the two nearest gated candidates (compiled), polarity, likelihood and ratio test."""
-    N = len(events)
+    """One association pass over the events ``ev = (x, y, p, t)``: the two nearest gated candidates
+    (compiled), polarity, likelihood and ratio test."""
+    x, y, p, t = ev
+    N = t.shape[0]
     l1, l2 = np.full(N, -1, np.int64), np.full(N, -1, np.int64)
     d1, d2 = np.full(N, np.inf), np.full(N, np.inf)
     n_seg, on_seg = np.zeros(L, np.int64), np.zeros(L, np.int64)
     if grid is not None:
         x0, y0, cell, nx, ny = grid
         start, items = _kernels.build_grid(A, B, vis, gate, x0, y0, cell, nx, ny)
-        _kernels.assign(events.x, events.y, events.p, events.t, tab.uv, tab.width, ta, inv_dt,
+        _kernels.assign(x, y, p, t, tab.uv, tab.width, ta, inv_dt,
                         _kernels.interval_table(A, B, gate), start, items, x0, y0, cell, nx, ny, l1, l2, d1, d2,
                         n_seg, on_seg)
     pol = np.full(L, -1, np.int64)
@@ -151,25 +170,23 @@ def _decide(events: EventArray, tab: Any, grid: tuple | None, ta: float, inv_dt:
         pol = np.where(n_seg < POLARITY_MIN_EVENTS, -1, np.where(frac >= POLARITY_PURITY, 1,
                                                                  np.where(frac <= 1 - POLARITY_PURITY, 0, -1)))
     label, dist, status = np.empty(N, np.int64), np.empty(N), np.empty(N, np.int8)
-    _kernels.decide(l1, l2, d1, d2, events.p, pol, float(ratio) ** 2, 0.5 / noise_px ** 2, float(log_odds), label, dist,
+    _kernels.decide(l1, l2, d1, d2, p, pol, float(ratio) ** 2, 0.5 / noise_px ** 2, float(log_odds), label, dist,
                     status)
     return label, dist, status
 
 
-def _corrected(events: EventArray, tab: Any, label: NDArray[np.int64], camera: PinholeCamera, ta: float,
+def _corrected(ev: tuple, tab: Any, label: NDArray[np.int64], camera: PinholeCamera, ta: float,
                inv_dt: float, A: Array, B: Array, min_events: int = 20) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Predicted segments moved onto the image lines robustly fitted to their events: each endpoint
     shifted (at every knot) by its offset to the fitted line at the events' mean time."""
     L = A.shape[1]
-    sel = np.flatnonzero(label >= 0)
-    order = np.argsort(label[sel], kind="stable")
-    sel = sel[order]
-    cnt = np.bincount(label[sel], minlength=L)
-    start = np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64)
-    h = np.stack([tab.xn[events.y[sel].astype(np.int64) * tab.width + events.x[sel]],
-                  tab.yn[events.y[sel].astype(np.int64) * tab.width + events.x[sel]], np.ones(sel.size)], axis=1)
+    x, y, _, t = ev
+    _, cnt, h, tt = _kernels.group_events(label, x, y, t, tab.xn, tab.yn, tab.width, 0.0, 0.0,
+                                          1, L)
+    start = np.zeros(L + 1, np.int64)
+    np.cumsum(cnt, out=start[1:])
     f = 0.5 * (camera.fx + camera.fy)
-    n, _, _, tm, l1, _, n_inl, _ = _kernels.fit_slices(h, events.t[sel], start, 3, 4.685, 2.5, 0.3 / f)
+    n, _, _, tm, l1, _, n_inl, _ = _kernels.fit_slices(h, tt, start, 3, 4.685, 2.5, 0.3 / f)
     moved = (n_inl >= min_events) & (np.sqrt(12 * l1) * f >= 10.0)
     lp = n @ np.linalg.inv(camera.K)  # pixel lines (L, 3)
     K = A.shape[0]
@@ -278,31 +295,27 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         raise ValueError(f"t0 must be finite, found {t0!r}")
     ta, tb = (float(events.t[0]), float(events.t[-1])) if N else (t0, t0)
     tb = max(tb, ta + 1e-9)
+    # knots: the linear interpolation of the endpoints within max_interp_px of their projection at the
+    # midpoints, and no endpoint moving more than half a grid cell per interval (few candidates per cell)
     K = 2
-    while True:  # project at the knots and their midpoints in one call; refine until the midpoints agree
+    while True:  # the knots and their midpoints in one call; the error of the interpolation ~ (interval)^2
         tf = np.linspace(ta, tb, 2 * K - 1)
         Af, Bf, vf = project_segments(line_map, camera, pose, velocity, t0, tf, near)
-        A, B, valid = Af[::2], Bf[::2], vf[::2]
+        A, B, valid, tk = Af[::2], Bf[::2], vf[::2], tf[::2]
         vis = _visible(A, B, valid, camera, 4 * gate_px)
-        tk = tf[::2]
         if K >= MAX_KNOTS:
             break
         use = vis[1:] & vis[:-1] & vf[1::2]
-        err = np.maximum(np.abs(Af[1::2] - 0.5 * (A[1:] + A[:-1])).max(axis=-1),
-                         np.abs(Bf[1::2] - 0.5 * (B[1:] + B[:-1])).max(axis=-1))
-        if not np.any(use) or err[use].max() <= max_interp_px:
+        if not np.any(use):
             break
-        K = 2 * K - 1
-    # knots close enough that a segment moves at most half a cell per interval (few candidates per cell)
-    both = vis[1:] & vis[:-1]
-    if np.any(both):
-        mot = np.maximum(np.linalg.norm(A[1:] - A[:-1], axis=-1), np.linalg.norm(B[1:] - B[:-1], axis=-1))[both].max()
-        K2 = min(int(np.ceil((K - 1) * mot / (0.5 * cell_px))) + 1, MAX_KNOTS)
-        if K2 > K:
-            K = K2
-            tk = np.linspace(ta, tb, K)
-            A, B, valid = project_segments(line_map, camera, pose, velocity, t0, tk, near)
-            vis = _visible(A, B, valid, camera, 4 * gate_px)
+        err = np.maximum(np.abs(Af[1::2] - 0.5 * (A[1:] + A[:-1])).max(axis=-1),
+                         np.abs(Bf[1::2] - 0.5 * (B[1:] + B[:-1])).max(axis=-1))[use].max()
+        mot = np.sqrt(np.maximum(((A[1:] - A[:-1]) ** 2).sum(-1), ((B[1:] - B[:-1]) ** 2).sum(-1))[use].max())
+        need = max(int(np.ceil((K - 1) * np.sqrt(err / max_interp_px) * 1.05)),
+                   int(np.ceil((K - 1) * mot / (0.5 * cell_px)))) + 1
+        if err <= max_interp_px and need <= K:
+            break
+        K = min(max(need, K + 1), MAX_KNOTS)
     gate = _gates(line_map, camera, pose, velocity, t0, tk, near, A, B, cov, gate_px, k_sigma)
     n_visible = int(np.count_nonzero(vis.any(axis=0)))
     grid = None
@@ -310,14 +323,20 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         x0, y0, x1, y1 = tab.bounds
         grid = (x0, y0, float(cell_px), int(np.ceil((x1 - x0) / cell_px)) + 1, int(np.ceil((y1 - y0) / cell_px)) + 1)
     inv_dt = (K - 1) / (tb - ta)
-    label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L,
-                                  noise_px, np.log(ambiguity_odds))
+    full = (events.x, events.y, events.p, events.t)
+    opts = (polarity, ambiguity_ratio, L, noise_px, np.log(ambiguity_odds))
     refine = cov is not None if refine is None else bool(refine)
+    first = full
+    if refine and N > REFINE_SAMPLE:  # the first pass only moves the segments: a subsample of events suffices
+        stride = -(-N // REFINE_SAMPLE)
+        first = tuple(np.ascontiguousarray(a[::stride]) for a in full)
+    label, dist, status = _decide(first, tab, grid, ta, inv_dt, A, B, vis, gate, *opts)
     if refine and grid is not None and np.any(status == STATUS_ASSIGNED):
-        A, B, moved = _corrected(events, tab, label, camera, ta, inv_dt, A, B)
+        A, B, moved = _corrected(first, tab, label, camera, ta, inv_dt, A, B)
         gate = np.where(moved[None, :], float(gate_px), gate)
-        label, dist, status = _decide(events, tab, grid, ta, inv_dt, A, B, vis, gate, polarity, ambiguity_ratio, L,
-                                  noise_px, np.log(ambiguity_odds))
+        label, dist, status = _decide(full, tab, grid, ta, inv_dt, A, B, vis, gate, *opts)
+    elif first is not full:
+        label, dist, status = _decide(full, tab, grid, ta, inv_dt, A, B, vis, gate, *opts)
     cnt = np.bincount(status, minlength=3)
     counts = {"events": N, "assigned": int(cnt[0]), "clutter": int(cnt[1]), "ambiguous": int(cnt[2]),
               "visible_segments": n_visible, "knots": K}

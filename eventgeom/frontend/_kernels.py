@@ -255,6 +255,45 @@ def decide(lab1, lab2, d1s, d2s, p, pol, ratio2, inv2s2, log_odds, label, dist, 
 
 
 @jit
+def group_events(label, x, y, t, xn, yn, width, t_first, inv_slice, nb, n_keys):  # pragma: no cover - compiled
+    """Counting sort of the assigned events (``label >= 0``) by slice key ``label * nb + bin`` (bin of
+    ``(t - t_first) * inv_slice``, clipped to ``nb - 1``), time order kept inside a key. Returns
+    ``(index (M,), key counts (n_keys,), bearings h (M, 3), times (M,))`` in grouped order."""
+    cnt = np.zeros(n_keys, np.int64)
+    key = np.empty(label.shape[0], np.int64)
+    m = 0
+    for e in range(label.shape[0]):
+        if label[e] >= 0:
+            b = int((t[e] - t_first) * inv_slice) if nb > 1 else 0
+            if b > nb - 1:
+                b = nb - 1
+            k = label[e] * nb + b
+            key[e] = k
+            cnt[k] += 1
+            m += 1
+        else:
+            key[e] = -1
+    pos = np.empty(n_keys, np.int64)
+    acc = 0
+    for k in range(n_keys):
+        pos[k] = acc
+        acc += cnt[k]
+    idx = np.empty(m, np.int64)
+    h = np.empty((m, 3))
+    tt = np.empty(m)
+    for e in range(label.shape[0]):
+        k = key[e]
+        if k >= 0:
+            j = pos[k]
+            pos[k] += 1
+            idx[j] = e
+            pix = y[e] * width + x[e]
+            h[j, 0], h[j, 1], h[j, 2] = xn[pix], yn[pix], 1.0
+            tt[j] = t[e]
+    return idx, cnt, h, tt
+
+
+@jit
 def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma: no cover - compiled
     """Robust event planes of slices whose events are contiguous (``start`` (S+1,)).
 
@@ -274,67 +313,94 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
     l2 = np.zeros(S)
     cnt = np.zeros(S, np.int64)
     inl = np.zeros(E, np.bool_)
+    kmax = 0
+    for s in range(S):
+        kmax = max(kmax, start[s + 1] - start[s])
+    hn = np.empty((kmax, 3))
+    r = np.empty(kmax)
+    M = np.empty((3, 3))
+    H = np.empty((3, 3))
     for s in range(S):
         a, b = start[s], start[s + 1]
         k = b - a
         if k < 3:
             continue
-        hn = np.empty((k, 3))
+        m00, m01, m02, m11, m12, m22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for e in range(k):
-            q = h[a + e]
-            nr = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
-            hn[e, 0], hn[e, 1], hn[e, 2] = q[0] / nr, q[1] / nr, q[2] / nr
-        w = np.ones(k)
-        r = np.zeros(k)
-        nv = np.zeros(3)
+            q0, q1, q2 = h[a + e, 0], h[a + e, 1], h[a + e, 2]
+            nr = 1.0 / np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            q0, q1, q2 = q0 * nr, q1 * nr, q2 * nr
+            hn[e, 0], hn[e, 1], hn[e, 2] = q0, q1, q2
+            m00 += q0 * q0
+            m01 += q0 * q1
+            m02 += q0 * q2
+            m11 += q1 * q1
+            m12 += q1 * q2
+            m22 += q2 * q2
         sigma = 0.0
-        for _ in range(iterations + 1):
-            M = np.zeros((3, 3))
-            for e in range(k):
-                for i in range(3):
-                    for j in range(3):
-                        M[i, j] += w[e] * hn[e, i] * hn[e, j]
+        for it in range(iterations + 1):
+            M[0, 0], M[0, 1], M[0, 2], M[1, 1], M[1, 2], M[2, 2] = m00, m01, m02, m11, m12, m22
+            M[1, 0], M[2, 0], M[2, 1] = m01, m02, m12
             _, V = eigh3(M)
-            nv = V[:, 0].copy()
+            n0, n1, n2 = V[0, 0], V[1, 0], V[2, 0]
             for e in range(k):
-                r[e] = abs(hn[e, 0] * nv[0] + hn[e, 1] * nv[1] + hn[e, 2] * nv[2])
-            sigma = max(1.4826 * np.median(r), min_sigma)
+                r[e] = abs(hn[e, 0] * n0 + hn[e, 1] * n1 + hn[e, 2] * n2)
+            sigma = max(1.4826 * np.median(r[:k]), min_sigma)
+            if it == iterations:
+                break
+            m00, m01, m02, m11, m12, m22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            ic = 1.0 / (tukey_c * sigma)
             for e in range(k):
-                u = r[e] / (tukey_c * sigma)
-                w[e] = (1.0 - u * u) ** 2 if u < 1.0 else 0.0
-        M = np.zeros((3, 3))
-        H = np.zeros((3, 3))
+                u = r[e] * ic
+                if u < 1.0:
+                    w = (1.0 - u * u) ** 2
+                    q0, q1, q2 = hn[e, 0], hn[e, 1], hn[e, 2]
+                    m00 += w * q0 * q0
+                    m01 += w * q0 * q1
+                    m02 += w * q0 * q2
+                    m11 += w * q1 * q1
+                    m12 += w * q1 * q2
+                    m22 += w * q2 * q2
+        m00, m01, m02, m11, m12, m22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        h00, h01, h02, h11, h12, h22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         m = 0
         tsum = 0.0
-        mx, my = 0.0, 0.0
+        lim = inlier_k * sigma
         for e in range(k):
-            if r[e] <= inlier_k * sigma:
+            if r[e] <= lim:
                 inl[a + e] = True
                 m += 1
                 tsum += t[a + e]
-                mx += h[a + e, 0]
-                my += h[a + e, 1]
-                for i in range(3):
-                    for j in range(3):
-                        M[i, j] += hn[e, i] * hn[e, j]
-                        H[i, j] += h[a + e, i] * h[a + e, j]
+                q0, q1, q2 = hn[e, 0], hn[e, 1], hn[e, 2]
+                m00 += q0 * q0
+                m01 += q0 * q1
+                m02 += q0 * q2
+                m11 += q1 * q1
+                m12 += q1 * q2
+                m22 += q2 * q2
+                q0, q1, q2 = h[a + e, 0], h[a + e, 1], h[a + e, 2]
+                h00 += q0 * q0
+                h01 += q0 * q1
+                h02 += q0 * q2
+                h11 += q1 * q1
+                h12 += q1 * q2
+                h22 += q2 * q2
         cnt[s] = m
         if m < 3:
             continue
+        M[0, 0], M[0, 1], M[0, 2], M[1, 1], M[1, 2], M[2, 2] = m00, m01, m02, m11, m12, m22
+        M[1, 0], M[2, 0], M[2, 1] = m01, m02, m12
         _, V = eigh3(M)
         nv = V[:, 0].copy()
-        mx /= m
-        my /= m
-        rr, cxx, cxy, cyy = 0.0, 0.0, 0.0, 0.0
-        for e in range(k):
-            if inl[a + e]:
-                q = h[a + e]
-                d = q[0] * nv[0] + q[1] * nv[1] + q[2] * nv[2]
-                rr += d * d
-                dx, dy = q[0] - mx, q[1] - my
-                cxx += dx * dx
-                cxy += dx * dy
-                cyy += dy * dy
+        H[0, 0], H[0, 1], H[0, 2], H[1, 1], H[1, 2], H[2, 2] = h00, h01, h02, h11, h12, h22
+        H[1, 0], H[2, 0], H[2, 1] = h01, h02, h12
+        rr = 0.0
+        for i in range(3):
+            for j in range(3):
+                rr += nv[i] * H[i, j] * nv[j]
+        # the inliers' 2D scatter from the moments of h = (x, y, 1): sum x = H[0, 2], sum 1 = H[2, 2], ...
+        mx, my = h02 / m, h12 / m
+        cxx, cxy, cyy = h00 / m - mx * mx, h01 / m - mx * my, h11 / m - my * my
         lam, U = eigh3(H)
         for i in range(3):
             for j in range(3):
@@ -346,10 +412,10 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
                 P[i, j] -= nv[i] * nv[j]
         C[s] = P @ C[s] @ P
         n_out[s] = nv
-        sig[s] = np.sqrt(rr / max(m - 2, 1))
+        sig[s] = np.sqrt(max(rr, 0.0) / max(m - 2, 1))
         tm[s] = tsum / m
-        tr = (cxx + cyy) / m
-        det = (cxx * cyy - cxy * cxy) / (m * m)
+        tr = cxx + cyy
+        det = cxx * cyy - cxy * cxy
         disc = np.sqrt(max(tr * tr / 4.0 - det, 0.0))
         l1[s] = tr / 2.0 + disc
         l2[s] = max(tr / 2.0 - disc, 0.0)

@@ -21,7 +21,7 @@ from ..linemap import LineMap
 from ..observations import Observations
 from . import _kernels
 from ._associate import Association, associate
-from ._bearings import lookup_bearings, pixel_table
+from ._bearings import pixel_table
 
 __all__ = ["FrontendReport", "build_observations", "process_window"]
 
@@ -113,21 +113,21 @@ def build_observations(events: EventArray, camera: PinholeCamera, line_map: Line
     if int(min_events) != min_events or min_events < 3:
         raise ValueError(f"min_events must be an integer >= 3, found {min_events!r}")
     t0 = assignment.t0 if t0 is None else float(t0)
-    sel = np.flatnonzero(assignment.label >= 0)
-    lab = assignment.label[sel]
-    tt = events.t[sel]
-    if slice_duration is not None and sel.size:
-        tb = np.floor((tt - tt[0]) / slice_duration).astype(np.int64)
-        nb = int(tb.max()) + 1
+    tab = pixel_table(camera)
+    L = len(line_map)
+    lab_all = assignment.label
+    t_first = float(events.t[0]) if len(events) else 0.0
+    if slice_duration is not None and len(events):
+        nb = int(np.floor((float(events.t[-1]) - t_first) / slice_duration)) + 1
+        inv_slice = 1.0 / slice_duration
     else:
-        tb, nb = np.zeros(sel.size, np.int64), 1
-    key = lab * nb + tb
-    order = np.argsort(key, kind="stable")  # events grouped by slice, in time order inside each
-    sel, key = sel[order], key[order]
-    uk, first, cnt = np.unique(key, return_index=True, return_counts=True)
-    start = np.append(first, key.size).astype(np.int64)
-    h = lookup_bearings(pixel_table(camera), events.x[sel], events.y[sel])
-    et = events.t[sel]
+        nb, inv_slice = 1, 0.0
+    sel, kc, h, et = _kernels.group_events(lab_all, events.x, events.y, events.t, tab.xn, tab.yn, tab.width, t_first,
+                                           inv_slice, nb, L * nb)
+    uk = np.flatnonzero(kc)
+    cnt = kc[uk]
+    start = np.zeros(uk.size + 1, np.int64)
+    np.cumsum(cnt, out=start[1:])
     f = 0.5 * (camera.fx + camera.fy)
     n, sigma, C, st, l1, l2, n_inl, inl = _kernels.fit_slices(h, et, start, 3, TUKEY_C, INLIER_K, min_sigma_px / f)
     few = n_inl < min_events
@@ -141,8 +141,12 @@ def build_observations(events: EventArray, camera: PinholeCamera, line_map: Line
     es = remap[slice_of[keep_ev]]
     slice_line = uk[good] // nb
     sigma, cov = sigma[good], sigma[good, None, None] ** 2 * C[good]
-    obs = Observations(slice_line, st[good], n[good] if S else np.zeros((0, 3)), np.full(S, int(window), np.int64),
-                       es, h[keep_ev], et[keep_ev], t0=t0)
+    normals = n[good] if S else np.zeros((0, 3))
+    # arrays fresh from the fits: unit normals, bearings (x, y, 1), times sorted within each slice
+    obs = Observations._unchecked(np.ascontiguousarray(slice_line, np.int64), np.ascontiguousarray(st[good]),
+                                  np.ascontiguousarray(normals), np.full(S, int(window), np.int64),
+                                  np.ascontiguousarray(es, np.int64), np.ascontiguousarray(h[keep_ev]),
+                                  np.ascontiguousarray(et[keep_ev]), float(t0))
     lines_used = np.unique(slice_line)
     counts = dict(assignment.counts)
     counts.update(inliers=int(es.size), outliers=int(sel.size - es.size), slices=S, lines=int(lines_used.size),
