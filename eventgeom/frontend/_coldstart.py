@@ -1,0 +1,557 @@
+"""Cold start: the pose from a short window of raw events and a line map, with no prior.
+
+Entry point :func:`cold_start` -> :class:`ColdStartResult` (options: :class:`ColdStartOptions`).
+Steps: 2D segments detected on the window's event image (undistorted pixels, OpenCV's probabilistic
+Hough transform, refined on the events by total least squares); triples of well-supported detections
+matched to ordered triples of map lines, each solved in closed form (rotation from the three
+orthogonality constraints ``n . R d = 0``, translation from ``n . (R P + t) = 0``) and screened by
+cheirality, extent and how many other detections lie on projected map segments; survivors verified on
+the raw events (fraction explained, lines supported, coverage of the projected segments), refined on
+the events associated at that pose and verified again. Poses map world to camera (``X_c = R X_w + t``)
+at ``t0``, the middle of the window used. Method, calibration of the acceptance and measurements:
+``notes/coldstart.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..camera import PinholeCamera
+from ..errors import DegenerateError
+from ..geometry import Pose, Velocity, so3_log
+from ..io import EventArray
+from ..linemap import LineMap
+from ._bearings import check_events, pixel_table
+
+__all__ = ["ColdStartOptions", "ColdStartResult", "cold_start"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ColdStartOptions:
+    """Settings of :func:`cold_start` (pixels are undistorted pixels, times seconds).
+
+    Attributes
+    ----------
+    target_events, max_window : int, float
+        The window used is centred in the events given and holds ``target_events`` events, or spans
+        ``max_window`` seconds if that holds fewer (all events if they span less). A segment fires
+        events in proportion to its image motion, so a fixed count bounds the motion blur (6000
+        events of a 10-line map: ~2 px at any speed), and slow motion gets a longer window.
+    max_events : int
+        Events scored per pose in the raw-event verification (a seeded random subset beyond it).
+    band_px, min_support, min_length_px, max_gap_px, max_detections
+        Detection: events within ``band_px`` of a segment's line, at least ``min_support`` events over
+        ``min_length_px``, runs cut at gaps > ``max_gap_px``; at most ``max_detections``, best first.
+    anchor_pool, max_anchor_triples : int
+        Anchor triples are drawn from the ``anchor_pool`` best-supported detections, at most
+        ``max_anchor_triples`` of them (by their worst rank, well-conditioned ones only).
+    ext_tol_px, match_px, match_angle_deg : float
+        Screening: a detection lies on a projected map segment when both its ends are within
+        ``match_px`` of the segment's line and within ``ext_tol_px`` of its extent, and the directions
+        agree within ``match_angle_deg``.
+    min_match_fraction : float
+        A hypothesis is verified on raw events when it places at least
+        ``max(4, ceil(min_match_fraction * detections))`` detections on map segments.
+    verify_px : float
+        An event is explained by a pose when it is within this distance of a projected segment.
+    refine_trigger : float
+        A hypothesis explaining this fraction of the events on detected segments is refined.
+    refine_gates_px : tuple of float
+        Association gates (px) of the successive refinement passes (associate at the pose, fit one
+        event plane per segment, LM on the pose cost); then up to ``max_extra_passes`` more at the
+        last gate until the pose moves < 0.02 deg and < 1e-3 of the map's size (else not accepted).
+    min_lines, min_explained, min_coverage, min_line_events
+        Acceptance (calibrated on wrong hypotheses, ``notes/coldstart.md``): at least ``min_lines``
+        segments with ``min_line_events`` explained events each, a fraction ``min_explained`` of the
+        events on detected 2D segments explained, and a fraction ``min_coverage`` of the projected
+        length of all visible segments with events near it.
+    time_budget : float
+        Seconds of search and verification (after the detection) before "not found".
+    near : float
+        Depth (map unit) in front of the camera where segments are seen.
+    joint_passes : int
+        Passes of the joint pose-velocity refinement after the pose-only one (0: none, velocity None;
+        each costs ~0.1-0.5 s, beyond the time budget).
+    """
+
+    target_events: int = 6000
+    max_window: float = 0.005
+    max_events: int = 6000
+    band_px: float = 2.5
+    min_support: int = 20
+    min_length_px: float = 25.0
+    max_gap_px: float = 12.0
+    max_detections: int = 24
+    anchor_pool: int = 7
+    max_anchor_triples: int = 10
+    ext_tol_px: float = 20.0
+    match_px: float = 4.0
+    match_angle_deg: float = 3.0
+    min_match_fraction: float = 0.5
+    verify_px: float = 3.0
+    refine_trigger: float = 0.55
+    refine_gates_px: tuple[float, ...] = (10.0, 8.0, 6.0, 4.0, 3.0)
+    max_extra_passes: int = 4
+    min_lines: int = 5
+    min_explained: float = 0.93
+    min_coverage: float = 0.8
+    min_line_events: int = 10
+    time_budget: float = 0.2
+    near: float = 1e-3
+    joint_passes: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.refine_gates_px or any(not (np.isfinite(g) and g > 0) for g in self.refine_gates_px):
+            raise ValueError(f"ColdStartOptions.refine_gates_px must be positive gates, found {self.refine_gates_px!r}")
+        if int(self.max_extra_passes) != self.max_extra_passes or self.max_extra_passes < 0:
+            raise ValueError(f"ColdStartOptions.max_extra_passes must be an integer >= 0, found {self.max_extra_passes!r}")
+        for name in ("max_window", "band_px", "min_length_px", "max_gap_px", "ext_tol_px", "match_px",
+                     "match_angle_deg", "verify_px", "time_budget", "near"):
+            val = getattr(self, name)
+            if not (np.isfinite(val) and val > 0):
+                raise ValueError(f"ColdStartOptions.{name} must be finite and > 0, found {val!r}")
+        for name in ("target_events", "max_events", "min_support", "max_detections", "anchor_pool", "max_anchor_triples",
+                     "min_lines", "min_line_events"):
+            val = getattr(self, name)
+            if int(val) != val or val < 1:
+                raise ValueError(f"ColdStartOptions.{name} must be an integer >= 1, found {val!r}")
+        if int(self.joint_passes) != self.joint_passes or self.joint_passes < 0:
+            raise ValueError(f"ColdStartOptions.joint_passes must be an integer >= 0, found {self.joint_passes!r}")
+        if self.anchor_pool < 3:
+            raise ValueError(f"ColdStartOptions.anchor_pool must be >= 3, found {self.anchor_pool!r}")
+        for name in ("min_match_fraction", "refine_trigger", "min_explained", "min_coverage"):
+            val = getattr(self, name)
+            if not (0.0 <= val <= 1.0):
+                raise ValueError(f"ColdStartOptions.{name} must be in [0, 1], found {val!r}")
+
+
+@dataclass(frozen=True)
+class ColdStartResult:
+    """Outcome of :func:`cold_start`.
+
+    Attributes
+    ----------
+    found : bool
+        A pose passed the verification; otherwise ``pose`` is None and ``reason`` says why.
+    pose : Pose or None
+        World-to-camera pose at ``t0`` (``X_c = R X_w + t``, the map's unit).
+    velocity : Velocity or None
+        Angular and linear velocity about ``t0`` (constant-velocity model) from the joint refinement on
+        the window's events; None when not estimated (``joint_passes = 0`` or too few slices).
+    reason : str
+        Why not found ("" when found).
+    t0 : float
+        Time (absolute s) the pose refers to: the middle of the window used.
+    events_explained : float
+        Fraction of the window's events within ``verify_px`` of a projected segment at ``pose``
+        (of the best hypothesis verified when not found; 0 if none).
+    lines_matched : int
+        Segments with ``min_line_events`` explained events (likewise).
+    coverage : float
+        Fraction of the visible projected segments' length with events near it (likewise).
+    detections : int
+        2D segments detected.
+    hypotheses : int
+        Poses computed (real roots of the minimal problems over all triples tried).
+    triples : int
+        Triples of map lines tried (over all anchor triples).
+    verified : int
+        Hypotheses verified on the raw events.
+    time_s : float
+        Wall time of the call.
+    n_events : int
+        Events in the window used.
+    window : tuple of float
+        ``(t_start, t_end)`` of the window used (absolute s).
+    detected_explained : float
+        Fraction of the events on detected 2D segments within ``verify_px`` of a projected segment.
+    detail : dict
+        Per-stage timings (s) and the detected segments (``"segments"``, (D, 2, 2) undistorted px).
+    """
+
+    found: bool
+    pose: Pose | None
+    velocity: Velocity | None
+    reason: str
+    t0: float
+    events_explained: float = 0.0
+    lines_matched: int = 0
+    coverage: float = 0.0
+    detections: int = 0
+    hypotheses: int = 0
+    triples: int = 0
+    verified: int = 0
+    time_s: float = 0.0
+    n_events: int = 0
+    window: tuple[float, float] = (0.0, 0.0)
+    detected_explained: float = 0.0
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+def _kern() -> Any:
+    from . import _coldstart_kernels
+    return _coldstart_kernels
+
+
+@lru_cache(maxsize=4)
+def _harmonics(n_grid: int) -> tuple[Array, Array]:
+    """Inverse of the 9 x 9 sampling matrix of degree-4 trigonometric polynomials, and a grid (G, 2) of (cos, sin)."""
+    a = 2 * np.pi * np.arange(9) / 9
+    M = np.ones((9, 9))
+    for k in range(1, 5):
+        M[:, 2 * k - 1] = np.cos(k * a)
+        M[:, 2 * k] = np.sin(k * a)
+    g = 2 * np.pi * (np.arange(n_grid) + 0.5) / n_grid
+    return np.linalg.inv(M), np.stack([np.cos(g), np.sin(g)], axis=1)
+
+
+def _frame_to(v: Array, axis: int) -> Array:
+    """A rotation C (3, 3) with ``C v / |v| = e_axis``."""
+    v = v / np.linalg.norm(v)
+    a = np.eye(3)[np.argmin(np.abs(v))]
+    x = np.cross(v, a)
+    x /= np.linalg.norm(x)
+    y = np.cross(v, x)
+    rows = {0: (v, x, y), 2: (x, y, v)}[axis]
+    return np.array(rows)
+
+
+@lru_cache(maxsize=16)
+def _rank_triples(L: int) -> NDArray[np.int64]:
+    """All ordered triples of distinct ranks 0..L-1, by increasing rank sum (then max rank)."""
+    r = np.arange(L)
+    a, b, c = np.meshgrid(r, r, r, indexing="ij")
+    ok = (a != b) & (a != c) & (b != c)
+    tri = np.stack([a[ok], b[ok], c[ok]], axis=1)
+    key = tri.sum(1) * L + tri.max(1)
+    out = tri[np.argsort(key, kind="stable")]
+    out.setflags(write=False)
+    return out
+
+
+def _line_triples(line_map: LineMap) -> NDArray[np.int64]:
+    """Ordered triples of map rows, longest segments first, pairwise non-parallel (> 3 deg)."""
+    order = np.argsort(-line_map.lengths(), kind="stable")
+    tri = order[_rank_triples(len(line_map))]
+    d = line_map.lines.d / np.linalg.norm(line_map.lines.d, axis=1, keepdims=True)
+    cosang = np.abs(d @ d.T)
+    lim = np.cos(np.radians(3.0))
+    ok = (cosang[tri[:, 0], tri[:, 1]] < lim) & (cosang[tri[:, 0], tri[:, 2]] < lim) & (cosang[tri[:, 1], tri[:, 2]] < lim)
+    return np.ascontiguousarray(tri[ok])
+
+
+def _detect(u: Array, v: Array, origin: tuple[float, float], shape: tuple[int, int], opt: ColdStartOptions
+            ) -> tuple[Array, Array, Array, Array, NDArray[np.int64]]:
+    """2D segments of the events (undistorted px): endpoints (D, 2, 2), lines (D, 3), support, std, labels."""
+    import cv2
+    H, W = shape
+    xi = np.clip(np.rint(u - origin[0]).astype(np.int64), 0, W - 1)
+    yi = np.clip(np.rint(v - origin[1]).astype(np.int64), 0, H - 1)
+    img = np.zeros((H, W), np.float32)
+    np.add.at(img, (yi, xi), 1.0)
+    blur = cv2.blur(img, (3, 3))
+    # a line's events are dense along it: keep pixels whose 3x3 neighbourhood holds >= 2 events
+    binary = (blur * 9.0 >= 2.0).astype(np.uint8) * 255
+    segs = cv2.HoughLinesP(binary, 1.0, np.pi / 360, threshold=int(opt.min_support),
+                           minLineLength=float(opt.min_length_px), maxLineGap=float(opt.max_gap_px) * 0.5)
+    E = u.size
+    Dmax = int(opt.max_detections)
+    ends = np.zeros((Dmax, 2, 2))
+    lines = np.zeros((Dmax, 3))
+    sup = np.zeros(Dmax)
+    sig = np.zeros(Dmax)
+    label = np.full(E, -1, np.int64)
+    if segs is None or E == 0:
+        return ends[:0], lines[:0], sup[:0], sig[:0], label
+    s = segs.reshape(-1, 4).astype(np.float64)
+    s[:, [0, 2]] += origin[0]
+    s[:, [1, 3]] += origin[1]
+    s = s[np.argsort(-np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1]), kind="stable")]
+    buf = np.empty(E, np.int64)
+    par = np.empty(E)
+    nd = _kern().extract_segments(u, v, s, float(opt.band_px), 10.0, float(opt.max_gap_px), int(opt.min_support),
+                                  float(opt.min_length_px), label, ends, lines, sup, sig, buf, par)
+    o = np.argsort(-sup[:nd], kind="stable")
+    remap = np.full(nd + 1, -1, np.int64)
+    remap[o] = np.arange(nd)
+    label = remap[label]  # -1 stays -1 (index nd... never used) : labels follow the sorted order
+    return ends[:nd][o], lines[:nd][o], sup[:nd][o], sig[:nd][o], label
+
+
+def _anchor_triples(nrm: Array, ends: Array, sup: Array, opt: ColdStartOptions) -> list[tuple[int, int, int]]:
+    """Triples of the best-supported detections (ranks) whose image lines are neither nearly parallel
+    (>= 15 deg apart) nor nearly concurrent (smallest singular value of their unit normals, in
+    normalised coordinates, >= 0.02), by worst rank and rank sum traded against that conditioning."""
+    pool = range(min(int(opt.anchor_pool), len(sup)))
+    dirs = ends[:, 1] - ends[:, 0]
+    dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    scored = []
+    for tri in combinations(pool, 3):
+        sv = float(np.linalg.svd(nrm[list(tri)], compute_uv=False)[-1])
+        dd = np.abs(dirs[list(tri)] @ dirs[list(tri)].T)
+        if sv < 0.02 or np.max(dd[np.triu_indices(3, 1)]) > np.cos(np.radians(15.0)):
+            continue
+        scored.append((max(tri) + 0.1 * sum(tri) - 30.0 * sv, tri))
+    return [tri for _, tri in sorted(scored)[: int(opt.max_anchor_triples)]]
+
+
+def _fail(reason: str, t0: float, start: float, **kw: Any) -> ColdStartResult:
+    return ColdStartResult(False, None, None, reason, t0, time_s=time.perf_counter() - start, **kw)
+
+
+def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
+               rng: np.random.Generator | None = None, options: ColdStartOptions | None = None,
+               return_candidates: bool = False) -> ColdStartResult:
+    """The pose of the camera from raw events and a line map, without a prior pose.
+
+    Parameters
+    ----------
+    events : EventArray
+        Raw events (sensor pixels, absolute seconds, sorted), inside ``camera``'s sensor; a window
+        about their middle is used (``options.target_events``, ``options.max_window``).
+    camera : PinholeCamera
+        With width and height (distortion removed through the per-pixel table).
+    line_map : LineMap
+        ``L >= 3`` world segments (the unit of the returned translation).
+    rng : numpy.random.Generator, optional
+        For the subset of events scored per pose (default a fixed seed).
+    options : ColdStartOptions, optional
+    return_candidates : bool
+        Keep the statistics of every hypothesis verified on raw events in
+        ``detail["candidates"]`` (rows: explained, explained of the detected, lines, coverage, matched
+        detections or -1 after refinement, accepted) and
+        their poses in ``detail["candidate_poses"]`` (for calibration).
+
+    Returns
+    -------
+    ColdStartResult
+        ``found`` with the verified and refined pose at ``t0``, or not found with the reason (empty
+        window, too few detected segments, no hypothesis passing the verification in the budget).
+
+    Raises
+    ------
+    ValueError
+        Events not an :class:`EventArray`, unsorted or off the sensor; a camera without a size; bad
+        options.
+    DegenerateError
+        A map of fewer than three segments.
+    """
+    start = time.perf_counter()
+    opt = options if options is not None else ColdStartOptions()
+    if not isinstance(opt, ColdStartOptions):
+        raise ValueError(f"options must be ColdStartOptions, found {type(opt).__name__}")
+    if not isinstance(line_map, LineMap):
+        raise ValueError(f"line_map must be a LineMap, found {type(line_map).__name__}")
+    if len(line_map) < 3:
+        raise DegenerateError(f"line_map must hold >= 3 segments for a pose, found {len(line_map)}")
+    tab = pixel_table(camera)  # computed once per camera, cached
+    check_events(events, camera)
+    K = _kern()  # compiled once per machine, loaded once per process
+    rng = rng if rng is not None else np.random.default_rng(0)
+    if len(events) == 0:
+        return _fail("the window holds no events", float("nan"), start)
+    t = events.t
+    mid = 0.5 * (float(t[0]) + float(t[-1]))
+    ta, tb = mid - 0.5 * opt.max_window, mid + 0.5 * opt.max_window
+    i0, i1 = int(np.searchsorted(t, ta, "left")), int(np.searchsorted(t, tb, "right"))
+    if i1 - i0 > opt.target_events:  # the target count of events about the middle
+        c = int(np.searchsorted(t, mid))
+        i0 = max(i0, c - opt.target_events // 2)
+        i1 = min(i1, i0 + opt.target_events)
+    ta, tb = float(t[i0]), float(t[i1 - 1])
+    ev = events.select(np.arange(i0, i1))
+    t0 = 0.5 * (ta + tb)
+    base = {"n_events": len(ev), "window": (ta, tb)}
+    if len(ev) < 3 * opt.min_support:
+        return _fail(f"the window holds {len(ev)} events, fewer than 3 x min_support = {3 * opt.min_support}",
+                     t0, start, **base)
+    idx = ev.y.astype(np.int64) * tab.width + ev.x
+    u = np.ascontiguousarray(tab.u[idx])
+    v = np.ascontiguousarray(tab.v[idx])
+    u0, v0, u1, v1 = tab.bounds
+    origin = (np.floor(u0) - 2.0, np.floor(v0) - 2.0)
+    shape = (int(np.ceil(v1 - origin[1])) + 3, int(np.ceil(u1 - origin[0])) + 3)
+    timing: dict[str, Any] = {}
+    t_det = time.perf_counter()
+    ends, lines2d, sup, _sig, label = _detect(u, v, origin, shape, opt)
+    timing["detect"] = time.perf_counter() - t_det
+    D = len(sup)
+    base["detections"] = D
+    clock = time.perf_counter()  # the time budget is the search's (detection: ~10-30 ms more)
+    base["detail"] = {"segments": ends, "timing": timing}
+    if D < 3:
+        return _fail(f"{D} 2D segment(s) detected in the window, fewer than 3", t0, start, **base)
+    Kc = camera.K
+    Kp = np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]])
+    nrm = lines2d @ Kc  # (K' l)' : the plane normals in normalised coordinates
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    anchors = _anchor_triples(nrm, ends, sup, opt)
+    if not anchors:
+        return _fail(f"no well-conditioned triple among the {D} detected segments (concurrent or parallel)", t0,
+                     start, **base)
+    # map side
+    P, Q = (np.ascontiguousarray(a, dtype=np.float64) for a in line_map.endpoints)
+    Dn = Q - P
+    Dn /= np.linalg.norm(Dn, axis=1, keepdims=True)
+    Wl = np.ascontiguousarray(np.stack([_frame_to(d, 0) for d in Dn]))
+    triples = _line_triples(line_map)
+    scale = float(np.sqrt(np.mean(np.sum((np.r_[P, Q] - line_map.centroid()) ** 2, axis=1))))  # map size
+    harm_inv, grid = _harmonics(36)
+    # raw-event verification data: a subset of the events, the dilated occupancy (-1 off the sensor)
+    sub = rng.choice(len(ev), opt.max_events, replace=False) if len(ev) > opt.max_events else np.arange(len(ev))
+    su, sv = np.ascontiguousarray(u[sub]), np.ascontiguousarray(v[sub])
+    s_det = np.ascontiguousarray(label[sub] >= 0)
+    occ = _occupancy(u, v, tab, origin, shape, opt.verify_px)
+    need = max(4, int(np.ceil(opt.min_match_fraction * D)))
+    cap = 64
+    out_R = np.empty((cap, 3, 3))
+    out_t = np.empty((cap, 3))
+    out_m = np.empty(cap, np.int64)
+    out_s = np.empty(cap)
+    out_tri = np.empty(cap, np.int64)
+    cos_tol = float(np.cos(np.radians(opt.match_angle_deg)))
+    n_hyp = n_tri = n_ver = 0
+    best = np.zeros(4)  # statistics of the best hypothesis verified (explained, of the detected, lines, coverage)
+    cands: list[Array] = []
+    cand_poses: list[Pose] = []
+    t_search = time.perf_counter()
+    deadline = clock + opt.time_budget
+    timing["verify"] = 0.0
+
+    def finish(found: bool, pose: Pose | None, vel: Velocity | None, st: Array, why: str) -> ColdStartResult:
+        timing["search"] = time.perf_counter() - t_search - timing["verify"]
+        if return_candidates:
+            base["detail"].update(candidates=np.array(cands).reshape(-1, 6), candidate_poses=cand_poses)
+        return ColdStartResult(found, pose, vel, why, t0, float(st[0]), int(st[2]), float(st[3]), D, n_hyp, n_tri,
+                               n_ver, time.perf_counter() - start, base["n_events"], base["window"], float(st[1]),
+                               base["detail"])
+
+    def note(st: Array, pose: Pose, matched: int) -> None:
+        nonlocal best
+        if return_candidates:
+            cands.append(np.r_[st, matched, _accepted(st, opt)])
+            cand_poses.append(pose)
+        if st[1] > best[1]:
+            best = st
+
+    for anc in anchors:
+        a = np.array(anc, np.int64)
+        Cn = _frame_to(nrm[a[0]], 2)
+        Ninv = np.linalg.inv(nrm[a])
+        q = 0
+        while q < len(triples) and time.perf_counter() <= deadline:
+            stop = min(len(triples), q + 4096)  # chunks: the deadline is checked between them
+            q_next, kept, tried = K.search_triples(triples[:stop], q, Wl, Dn, P, Q, Cn, nrm, Ninv, a, ends, sup, Kp,
+                                                   float(opt.near), float(opt.ext_tol_px), float(opt.match_px),
+                                                   cos_tol, grid, harm_inv, need, need, 1, out_R, out_t, out_m,
+                                                   out_s, out_tri)
+            n_tri += int(q_next - q)
+            n_hyp += int(tried)
+            q = int(q_next)
+            if kept == 0:
+                continue
+            tv = time.perf_counter()
+            hyp = Pose(out_R[0].copy(), out_t[0].copy())
+            st = _verify(K, su, sv, s_det, out_R[:1], out_t[:1], P, Q, Kp, origin, occ, opt)[0]
+            n_ver += 1
+            note(st, hyp, int(out_m[0]))
+            if st[1] >= opt.refine_trigger:
+                ref = _refine(ev, camera, line_map, hyp, t0, opt, scale)
+                if ref is not None:
+                    pose, vel = ref
+                    st2 = _verify(K, su, sv, s_det, pose.R[None], pose.t[None], P, Q, Kp, origin, occ, opt)[0]
+                    note(st2, pose, -1)
+                    if _accepted(st2, opt):
+                        timing["verify"] += time.perf_counter() - tv
+                        return finish(True, pose, vel, st2, "")
+            timing["verify"] += time.perf_counter() - tv
+        if time.perf_counter() > deadline:
+            break
+    over = time.perf_counter() > deadline
+    return finish(False, None, None, best, (
+        f"no hypothesis passed the verification ({'time budget of ' + str(opt.time_budget) + ' s spent' if over else 'all triples tried'}; "
+        f"{n_tri} line triples over {len(anchors)} anchor triple(s), {n_ver} verified on raw events, best: "
+        f"{best[0]:.2f} of the events explained ({best[1]:.2f} of those on detected segments), {int(best[2])} "
+        f"lines, coverage {best[3]:.2f})"))
+
+
+def _occupancy(u: Array, v: Array, tab: Any, origin: tuple[float, float], shape: tuple[int, int], r: float
+               ) -> NDArray[np.int8]:
+    import cv2
+    H, W = shape
+    img = np.zeros((H, W), np.uint8)
+    xi = np.clip(np.rint(u - origin[0]).astype(np.int64), 0, W - 1)
+    yi = np.clip(np.rint(v - origin[1]).astype(np.int64), 0, H - 1)
+    img[yi, xi] = 1
+    k = 2 * int(np.ceil(r)) + 1
+    occ = cv2.dilate(img, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))).astype(np.int8)
+    sensor = np.zeros((H, W), np.uint8)
+    sx = np.clip(np.rint(tab.u - origin[0]).astype(np.int64), 0, W - 1)
+    sy = np.clip(np.rint(tab.v - origin[1]).astype(np.int64), 0, H - 1)
+    sensor[sy, sx] = 1
+    sensor = cv2.erode(cv2.dilate(sensor, np.ones((3, 3), np.uint8)), np.ones((3, 3), np.uint8))
+    occ[sensor == 0] = -1
+    return occ
+
+
+def _verify(K: Any, u: Array, v: Array, on_det: NDArray[np.bool_], Rs: Array, ts: Array, P: Array, Q: Array,
+            Kp: Array, origin: tuple[float, float], occ: NDArray[np.int8], opt: ColdStartOptions) -> Array:
+    """Raw-event statistics of poses (K,): rows (explained, explained of the detected, lines, coverage)."""
+    n = Rs.shape[0]
+    expl = np.empty((n, 2))
+    nl = np.empty(n, np.int64)
+    cov = np.empty((n, 2))
+    K.score_events(u, v, on_det, np.ascontiguousarray(Rs), np.ascontiguousarray(ts), P, Q, Kp, float(opt.near),
+                   float(opt.verify_px), np.array(origin), 3.0, occ, occ.shape[1], occ.shape[0],
+                   int(opt.min_line_events), expl, nl, cov, np.empty(P.shape[0], np.int64))
+    return np.column_stack([expl, nl, cov[:, 1]])
+
+
+def _accepted(st: Array, opt: ColdStartOptions) -> bool:
+    """Whether the statistics ``st`` (explained, explained of the detected, lines, coverage) pass."""
+    return bool(st[1] >= opt.min_explained and st[2] >= opt.min_lines and st[3] >= opt.min_coverage)
+
+
+def _refine(ev: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose, t0: float,
+            opt: ColdStartOptions, scale: float) -> tuple[Pose, Velocity | None] | None:
+    """Refine ``pose`` on the events associated at it: the pose alone (one plane per segment, LM)
+    until it moves less than 0.02 deg and 1e-3 ``scale`` (None if it does not converge or loses the
+    lines), then optionally pose and velocity together on every event at its own time."""
+    from ..solvers import refine_pose, refine_pose_velocity
+    from ._associate import associate
+    from ._planes import build_observations
+    pose_k, vel = pose, Velocity.zero()
+    gates = tuple(opt.refine_gates_px) + (opt.refine_gates_px[-1],) * opt.max_extra_passes
+    for i, gate in enumerate(gates):  # wide to narrow: a hypothesis a few degrees off converges
+        a = associate(ev, camera, line_map, pose_k, vel, t0=t0, gate_px=gate, polarity=False)
+        obs, rep = build_observations(ev, camera, line_map, a, t0=t0)
+        if not rep.ok or obs.n_slices < 3:
+            return None
+        new = refine_pose(line_map.lines, obs, pose_k)
+        step_deg = float(np.degrees(np.linalg.norm(so3_log(new.R @ pose_k.R.T))))
+        step_t = float(np.linalg.norm(new.R.T @ new.t - pose_k.R.T @ pose_k.t))
+        pose_k = new
+        if i >= len(opt.refine_gates_px) - 1 and step_deg <= 0.02 and step_t <= 1e-3 * scale:
+            break
+    else:
+        return None  # still moving: not converged
+    dt = float(ev.t[-1] - ev.t[0])
+    if dt <= 0 or opt.joint_passes == 0:
+        return pose_k, None
+    for _ in range(opt.joint_passes):
+        a = associate(ev, camera, line_map, pose_k, vel, t0=t0, gate_px=opt.verify_px, polarity=False)
+        obs, rep = build_observations(ev, camera, line_map, a, t0=t0, slice_duration=dt / 4)
+        if not rep.ok or obs.n_slices < 6:
+            return pose_k, None
+        pose_k, vel = refine_pose_velocity(line_map.lines, obs, pose_k, vel, t0=t0, loss="huber",
+                                           focal=float(camera.K[0, 0]))
+    return pose_k, vel
