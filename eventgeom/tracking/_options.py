@@ -21,6 +21,11 @@ class TrackOptions:
         Windows shorten so that the predicted rotation over one is at most this (deg): the
         constant-velocity model stays within a pixel at high speed and each window holds about the
         same number of events; None: every window is ``window`` long.
+    accel_angle_deg : float
+        Windows also shorten so that a constant angular acceleration (estimated from the measured
+        velocities) leaves the constant-velocity model by at most this (deg) over one window.
+    accel_smoothing : float
+        Weight (0, 1] of the newest window in the running acceleration estimate.
     min_window : float
         Shortest window (s).
     narrow_sigma_px : float
@@ -57,9 +62,10 @@ class TrackOptions:
         Lost as soon as the predicted rotation standard deviation exceeds this (deg).
     cold_start_every : float
         While lost, a cold start is tried on at most one window every this many seconds.
-    use_prior : bool
-        Fuse the prediction (its 12 x 12 covariance) into the joint refinement as a prior: a maximum a
-        posteriori update; without it each window's velocity rests on that window's events alone.
+    prior : {"velocity", "state", "none"}
+        What of the prediction the joint refinement fuses as a prior (maximum a posteriori): its
+        ``(omega, v)`` marginal, the whole 12-d state, or nothing (each window's velocity then rests on
+        that window's events alone).
     sigma_px : float
         Event noise (px) weighting the events against the prior.
     max_steps : int
@@ -68,8 +74,10 @@ class TrackOptions:
 
     window: float = 0.005
     window_angle_deg: float | None = 1.0
+    accel_angle_deg: float = 0.25
+    accel_smoothing: float = 0.3
     min_window: float = 0.0005
-    narrow_sigma_px: float = 3.0
+    narrow_sigma_px: float = 6.0
     gate_px: float = 3.0
     loss_scale_px: float = 2.0
     inlier_px: float = 3.0
@@ -80,7 +88,7 @@ class TrackOptions:
     max_step_deg: float = 3.0
     max_step_sigma: float = 8.0
     max_speed_deg_s: float = 3000.0
-    angular_accel: float = 400.0
+    angular_accel: float = 1000.0
     linear_accel: float = 5.0
     init_sigma_deg: float = 1.0
     init_sigma_t: float = 0.02
@@ -89,14 +97,14 @@ class TrackOptions:
     lost_after: float = 0.03
     max_coast_sigma_deg: float = 3.0
     cold_start_every: float = 0.0
-    use_prior: bool = True
+    prior: str = "velocity"
     sigma_px: float = 1.0
     max_steps: int = 6
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if (f.name == "window_angle_deg" and v is None) or f.name == "use_prior":
+            if (f.name == "window_angle_deg" and v is None) or f.name == "prior":
                 continue
             if f.name in ("min_lines", "min_events", "max_steps"):
                 if int(v) != v or v < 1:
@@ -107,7 +115,9 @@ class TrackOptions:
                 "init_sigma_omega") else v > 0)
             if not ok:
                 raise ValueError(f"TrackOptions.{f.name} must be a finite number > 0, found {v!r}")
-        for name in ("local_ratio", "min_inlier_ratio"):
+        if self.prior not in ("velocity", "state", "none"):
+            raise ValueError(f"TrackOptions.prior must be 'velocity', 'state' or 'none', found {self.prior!r}")
+        for name in ("local_ratio", "min_inlier_ratio", "accel_smoothing"):
             if getattr(self, name) > 1:
                 raise ValueError(f"TrackOptions.{name} must be in (0, 1], found {getattr(self, name)!r}")
 

@@ -86,13 +86,13 @@ def _prior_terms(R0: Array, x: Array, prior: tuple[Pose, Velocity, Array] | None
 
 def refine(lines: Lines3D, obs: Observations, pose: Pose, velocity: Velocity, t0: float, *, focal: float,
            loss_scale_px: float = 2.0, max_steps: int = 6, prior: tuple[Pose, Velocity, Array] | None = None,
-           sigma_px: float = 1.0) -> tuple[Pose, Velocity, SolveInfo, Array]:
+           sigma_px: float = 1.0, prior_on: str = "state") -> tuple[Pose, Velocity, SolveInfo, Array]:
     """Refine the pose at ``t0`` (absolute s) and the velocity on ``obs``' events (Huber, ``loss_scale_px``).
 
     With ``prior = (pose_p, velocity_p, cov_p)`` (a prediction and its 12 x 12 covariance in
     ``(delta, t, omega, v)``) the cost is ``sum huber(r) / s^2 + e' cov_p^-1 e`` (``s`` = ``sigma_px`` /
     ``focal``, ``e`` the state's difference to the prediction): a maximum a posteriori update, whose
-    covariance fuses both.
+    covariance fuses both. ``prior_on="velocity"`` keeps only the prior's ``(omega, v)`` marginal.
 
     Returns
     -------
@@ -113,8 +113,12 @@ def refine(lines: Lines3D, obs: Observations, pose: Pose, velocity: Velocity, t0
     s2 = (float(sigma_px) / float(focal)) ** 2
     pri = None
     if prior is not None:
-        inv = _inv_psd(prior[2])
-        pri = None if inv is None else (prior[0], prior[1], inv * s2)  # in units of the event cost
+        lo = 0 if prior_on == "state" else 6  # "velocity": the marginal of (omega, v) only
+        inv = _inv_psd(prior[2][lo:, lo:])
+        if inv is not None:
+            info = np.zeros((12, 12))
+            info[lo:, lo:] = inv * s2  # in units of the event cost
+            pri = (prior[0], prior[1], info)
     R0 = np.ascontiguousarray(pose.R)
     x = np.concatenate([np.zeros(3), pose.t, velocity.omega, velocity.v])
     r, J = residuals(lines, obs, R0, x, t0)
@@ -142,7 +146,7 @@ def refine(lines: Lines3D, obs: Observations, pose: Pose, velocity: Velocity, t0
             dx = 0.5 * dx
         if not accepted:
             break
-        done = c1 > (1.0 - 1e-6) * cost
+        done = c1 > (1.0 - 1e-5) * cost
         R0, x, r, Ip, gp = R1, x1, r1, Ip1, gp1
         A, g, cost, sw, swr2 = _kernels.huber_normal_equations(J1, r1, k)
         cost += cp1

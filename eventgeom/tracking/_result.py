@@ -27,6 +27,8 @@ class Track:
     ----------
     times : ndarray, shape (W,)
         Absolute seconds: the middle of each window, the time of its pose and velocity.
+    window_start, window_end : ndarray, shape (W,)
+        Absolute seconds: each window is ``[window_start, window_end)``.
     R, t : ndarray, shape (W, 3, 3) and (W, 3)
         World-to-camera pose ``X_c = R X_w + t`` at ``times``; NaN where the track is lost.
     omega, v : ndarray, shape (W, 3)
@@ -47,6 +49,8 @@ class Track:
     pred_sigma_px : ndarray, shape (W,)
         Largest predicted image std (px) of the map's endpoints from the prediction's covariance (the
         association gates grow with it).
+    elapsed_s : ndarray, shape (W,)
+        Wall time (s) spent on each window.
     status : tuple of str, length W
         ``"tracked"``, ``"reinitialised"`` (a cold start), ``"coasting: <reason>"`` (pose = prediction)
         or ``"lost: <reason>"`` (no pose).
@@ -57,6 +61,8 @@ class Track:
     """
 
     times: Array
+    window_start: Array
+    window_end: Array
     R: Array
     t: Array
     omega: Array
@@ -68,6 +74,7 @@ class Track:
     inlier_ratio: Array
     rms_px: Array
     pred_sigma_px: Array
+    elapsed_s: Array
     status: tuple[str, ...]
     method: tuple[str, ...]
     line_ids: tuple[NDArray[np.int64], ...]
@@ -152,9 +159,9 @@ class Track:
         with np.errstate(invalid="ignore"):
             bound = np.array([np.degrees(3 * np.sqrt(np.linalg.eigvalsh(c)[-1])) if np.all(np.isfinite(c))
                               else np.nan for c in cov])
-        d: dict[str, Any] = {"time": self.times, "status": list(self.status), "kind": self.kinds,
+        d: dict[str, Any] = {"time": self.times, "window_start": self.window_start, "window_end": self.window_end, "status": list(self.status), "kind": self.kinds,
                              "method": list(self.method), "n_events": self.n_events, "n_used": self.n_used,
-                             "n_lines": self.n_lines, "inlier_ratio": self.inlier_ratio, "rms_px": self.rms_px, "pred_sigma_px": self.pred_sigma_px,
+                             "n_lines": self.n_lines, "inlier_ratio": self.inlier_ratio, "rms_px": self.rms_px, "pred_sigma_px": self.pred_sigma_px, "elapsed_s": self.elapsed_s,
                              "rotation_bound_deg": bound}
         for name, a in (("rv", rv), ("t", self.t), ("omega", self.omega), ("v", self.v)):
             for i, ax in enumerate("xyz"):

@@ -11,6 +11,7 @@ the front-end's cold start. Poses map world to camera, ``X_c = R X_w + t``.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -173,8 +174,8 @@ class _Tracker:
         try:
             pose, vel, info, r = refine(self.lines, obs, start, vel_p, c, focal=self.focal,
                                         loss_scale_px=opt.loss_scale_px, max_steps=opt.max_steps,
-                                        prior=(pose_p, vel_p, cov_p) if opt.use_prior else None,
-                                        sigma_px=opt.sigma_px)
+                                        prior=None if opt.prior == "none" else (pose_p, vel_p, cov_p),
+                                        sigma_px=opt.sigma_px, prior_on=opt.prior)
         except DegenerateError as exc:
             return _Measurement(False, f"joint refinement: {exc}", **base)
         r = np.abs(r) * self.focal
@@ -331,6 +332,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
         vel0 = initial_velocity if initial_velocity is not None else Velocity.zero()
         state = (initial_pose, vel0, _initial_covariance(opt, initial_pose, initial_velocity is not None), t_start)
     last_good, last_cold = t_start, -math.inf
+    accel = 0.0  # running estimate of the angular acceleration (rad/s^2) from consecutive measured windows
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -342,14 +344,18 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
         w = opt.window
         if state is not None and opt.window_angle_deg is not None:
             speed = float(np.degrees(np.linalg.norm(state[1].omega)))
-            w = min(opt.window, max(opt.min_window, opt.window_angle_deg / max(speed, 1e-9)))
+            w = min(w, opt.window_angle_deg / max(speed, 1e-9))
+            if accel > 0:  # the constant-velocity model leaves the motion by ~accel w^2 / 2
+                w = min(w, math.sqrt(2.0 * math.radians(opt.accel_angle_deg) / accel))
+            w = max(opt.min_window, w)
         b = a + w
+        tick = time.perf_counter()
         i1 = int(np.searchsorted(events.t, b, side="left"))
         c = 0.5 * (a + b)
         ev = EventArray(events.t[i0:i1], events.x[i0:i1], events.y[i0:i1], events.p[i0:i1])
-        row: dict[str, Any] = dict(time=c, R=np.full((3, 3), np.nan), t=nan3, omega=nan3, v=nan3,
+        row: dict[str, Any] = dict(time=c, a=a, b=b, R=np.full((3, 3), np.nan), t=nan3, omega=nan3, v=nan3,
                                    cov=np.full((12, 12), np.nan), n_events=len(ev), n_used=0, n_lines=0,
-                                   ratio=math.nan, rms=math.nan, sigma=math.nan, status="", method="none",
+                                   ratio=math.nan, rms=math.nan, sigma=math.nan, elapsed=0.0, status="", method="none",
                                    ids=np.zeros(0, np.int64))
         rows.append(row)
         if bar is not None:
@@ -371,6 +377,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
                     cov0 = _initial_covariance(opt.updated(init_sigma_deg=0.5, init_sigma_t=0.01), p0, True)
                     state, reinit = (p0, v0, cov0, c), True
             if state is None:
+                row["elapsed"] = time.perf_counter() - tick
                 if last:
                     break
                 continue
@@ -382,6 +389,9 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
             row["ids"] = np.asarray(m.line_ids, np.int64)
         if m.ok:
             assert m.pose is not None and m.velocity is not None and m.covariance is not None
+            if not reinit and c > ts:
+                acc = float(np.linalg.norm(m.velocity.omega - vel.omega)) / (c - ts)
+                accel = acc if accel == 0.0 else (1.0 - opt.accel_smoothing) * accel + opt.accel_smoothing * acc
             state = (m.pose, m.velocity, m.covariance, c)
             last_good = c
             row.update(status=STATUS_REINITIALISED if reinit else STATUS_TRACKED,
@@ -397,6 +407,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
             state = (pose_p, vel_p, cov_p, c)
             row.update(status=f"{STATUS_COASTING}: {m.reason}", method="prediction", R=pose_p.R, t=pose_p.t,
                        omega=vel_p.omega, v=vel_p.v, cov=cov_p)
+        row["elapsed"] = time.perf_counter() - tick
         if last:
             break
     if bar is not None:
@@ -405,6 +416,6 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
     def col(key: str, dtype: Any = float) -> Any:
         return np.array([r[key] for r in rows], dtype=dtype)
 
-    return Track(col("time"), col("R"), col("t"), col("omega"), col("v"), col("cov"), col("n_events", np.int64),
-                 col("n_used", np.int64), col("n_lines", np.int64), col("ratio"), col("rms"), col("sigma"),
+    return Track(col("time"), col("a"), col("b"), col("R"), col("t"), col("omega"), col("v"), col("cov"), col("n_events", np.int64),
+                 col("n_used", np.int64), col("n_lines", np.int64), col("ratio"), col("rms"), col("sigma"), col("elapsed"),
                  tuple(r["status"] for r in rows), tuple(r["method"] for r in rows), tuple(r["ids"] for r in rows))
