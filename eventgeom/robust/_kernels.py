@@ -292,9 +292,10 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_
     """One batch of the robust pose search: ``n_want`` minimal samples drawn from the uniform numbers
     ``u`` (M, 3) over ``pool`` (usable slices; triples repeating a line are redrawn), degenerate
     triples skipped, every real rotation of :func:`p3l_rotations` with its sample's translation
-    scored by :func:`slice_score` unless its lower bound (slices failing the orthogonality screen
-    ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers) is already no better than
-    ``best_score``. Returns the batch's best ``R, t, score, n_in`` and the counts ``drawn, skipped,
+    scored as :func:`slice_score`, where slices failing the orthogonality screen
+    ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers without their pixel distances;
+    a candidate is dropped as soon as its score (from that lower bound on) reaches
+    ``min(best_score, batch best)``. Returns the batch's best ``R, t, score, n_in`` and the counts ``drawn, skipped,
     tried`` (candidates scored) and ``screened`` (rejected by the bound)."""
     S = sl.shape[0]
     P = pool.shape[0]
@@ -305,7 +306,7 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_
     Rk = np.empty((8, 3, 3))
     work = np.empty(P3L_WORK)
     iwork = np.empty(P3L_WORK, dtype=np.int64)
-    inl = np.empty(S, dtype=np.bool_)
+    ok_s = np.empty(S, dtype=np.bool_)
     best_R = np.eye(3)
     best_t = np.zeros(3)
     best = np.inf
@@ -333,7 +334,8 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_
             R = Rk[q]
             bound = min(best, best_score)
             lb = 0.0
-            for s in range(S):
+            for s in range(S):  # orthogonality screen: slices that cannot be pixel inliers
+                ok_s[s] = False
                 if cnt[s] <= 0.0:
                     continue
                 d = D[sl[s]]
@@ -345,8 +347,8 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_
                 w1 = W[s, 0, 1] * a0 + W[s, 1, 1] * a1 + W[s, 2, 1] * a2
                 if o * o > thr2n * cnt[s] * (w0 * w0 + w1 * w1):
                     lb += thr2 * cnt[s]
-                    if lb >= bound:
-                        break
+                else:
+                    ok_s[s] = True
             if lb >= bound:
                 screened += 1
                 continue
@@ -354,7 +356,19 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_
             if not (np.isfinite(t[0]) and np.isfinite(t[1]) and np.isfinite(t[2])):
                 continue
             tried += 1
-            sc, n_in = slice_score(D, Mo, sl, G, hb, cnt, R, t, thr2, f2, inl)
+            sc = lb  # the screened-out slices' share, then the others' (stop once no better)
+            n_in = 0
+            for s in range(S):
+                if not ok_s[s]:
+                    continue
+                sse, front = _slice_sse(R, t, D[sl[s]], Mo[sl[s]], G[s], hb[s], f2)
+                if front and sse < thr2 * cnt[s]:
+                    sc += sse
+                    n_in += 1
+                else:
+                    sc += thr2 * cnt[s]
+                if sc >= bound:
+                    break
             if sc < best:
                 best, best_n = sc, n_in
                 best_R[:, :] = R
@@ -485,3 +499,101 @@ def slice_scores(D, Mo, sl, G, hb, cnt, Rs, ts, thr2, f2):  # pragma: no cover -
     for k in range(K):
         out[k], n_in[k] = slice_score(D, Mo, sl, G, hb, cnt, Rs[k], ts[k], thr2, f2, inl)
     return out, n_in
+
+
+@jit
+def pair_tables(D, Mo, tol):  # pragma: no cover - compiled
+    """Unit directions (L, 3) and the pairwise parallel (``|d_i x d_j| < tol``) and coplanar
+    (reciprocal product below ``tol (1 + max |m|)``, unit directions) flags (L, L) of the lines."""
+    L = D.shape[0]
+    dn = np.empty((L, 3))
+    mn = np.empty((L, 3))
+    mmax = 0.0
+    for i in range(L):
+        nd = np.sqrt(D[i, 0] ** 2 + D[i, 1] ** 2 + D[i, 2] ** 2)
+        for k in range(3):
+            dn[i, k] = D[i, k] / nd
+            mn[i, k] = Mo[i, k] / nd
+        mmax = max(mmax, np.sqrt(mn[i, 0] ** 2 + mn[i, 1] ** 2 + mn[i, 2] ** 2))
+    par = np.zeros((L, L), dtype=np.bool_)
+    cop = np.zeros((L, L), dtype=np.bool_)
+    ctol = tol * (1.0 + mmax)
+    for i in range(L):
+        for j in range(L):
+            c0 = dn[i, 1] * dn[j, 2] - dn[i, 2] * dn[j, 1]
+            c1 = dn[i, 2] * dn[j, 0] - dn[i, 0] * dn[j, 2]
+            c2 = dn[i, 0] * dn[j, 1] - dn[i, 1] * dn[j, 0]
+            par[i, j] = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2) < tol
+            rp = (dn[i, 0] * mn[j, 0] + dn[i, 1] * mn[j, 1] + dn[i, 2] * mn[j, 2]
+                  + mn[i, 0] * dn[j, 0] + mn[i, 1] * dn[j, 1] + mn[i, 2] * dn[j, 2])
+            cop[i, j] = abs(rp) < ctol
+    return dn, par, cop
+
+
+@jit
+def slice_means(es, h, S):  # pragma: no cover - compiled
+    """Event count (S,) and mean bearing (S, 3) of every slice."""
+    cnt = np.zeros(S)
+    hb = np.zeros((S, 3))
+    for e in range(es.shape[0]):
+        s = es[e]
+        cnt[s] += 1.0
+        for k in range(3):
+            hb[s, k] += h[e, k]
+    for s in range(S):
+        if cnt[s] > 0.0:
+            for k in range(3):
+                hb[s, k] /= cnt[s]
+    return cnt, hb
+
+
+@jit
+def verdict_terms(D, Mo, sl, N, es, h, inl, R, t):  # pragma: no cover - compiled
+    """The quantities of the solvers' pose verdict over the events of the slices ``inl``: events
+    (count), fraction in front, sum of squared normalised distances to the projected lines, the
+    plane fits' squared distances and degrees of freedom (``fit_noise``), and the median distance
+    of the events' points from the camera (``event_depth``)."""
+    S = sl.shape[0]
+    E = es.shape[0]
+    lam = np.empty(E)
+    cnt = np.zeros(S)
+    n_ev = 0
+    front = 0
+    sse = 0.0
+    fit = 0.0
+    a = np.empty(3)
+    l = np.empty(3)
+    for e in range(E):
+        s = es[e]
+        if not inl[s]:
+            continue
+        cnt[s] += 1.0
+        d, m = D[sl[s]], Mo[sl[s]]
+        for i in range(3):
+            a[i] = R[i, 0] * d[0] + R[i, 1] * d[1] + R[i, 2] * d[2]
+        for i in range(3):
+            l[i] = R[i, 0] * m[0] + R[i, 1] * m[1] + R[i, 2] * m[2]
+        l0 = l[0] + t[1] * a[2] - t[2] * a[1]
+        l1 = l[1] + t[2] * a[0] - t[0] * a[2]
+        l2 = l[2] + t[0] * a[1] - t[1] * a[0]
+        he = h[e]
+        num = he[0] * l0 + he[1] * l1 + he[2] * l2
+        rho2 = l0 * l0 + l1 * l1
+        sse += num * num / rho2 if rho2 > 0.0 else np.inf
+        x0 = he[1] * a[2] - he[2] * a[1]
+        x1 = he[2] * a[0] - he[0] * a[2]
+        x2 = he[0] * a[1] - he[1] * a[0]
+        q = l0 * x0 + l1 * x1 + l2 * x2
+        if q > 0.0:
+            front += 1
+        hxa2 = x0 * x0 + x1 * x1 + x2 * x2
+        lam[n_ev] = abs(q / max(hxa2, 1e-300)) * np.sqrt(he[0] * he[0] + he[1] * he[1] + he[2] * he[2])
+        n = N[s]
+        fd = (he[0] * n[0] + he[1] * n[1] + he[2] * n[2]) / np.sqrt(n[0] * n[0] + n[1] * n[1])
+        fit += fd * fd
+        n_ev += 1
+    dof = 0.0
+    for s in range(S):
+        dof += max(cnt[s] - 2.0, 0.0)
+    depth = np.median(lam[:n_ev]) if n_ev > 0 else np.nan
+    return n_ev, front / max(n_ev, 1), sse, fit, dof, depth

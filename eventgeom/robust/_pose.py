@@ -22,9 +22,9 @@ from ..errors import DegenerateError
 from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ..solvers._common import check_problem, usable_slices
+from ..solvers._common import MIN_FRONT, check_problem, usable_slices
 from ..solvers._numba.abs_pol import pol_slice_arrays
-from ..solvers._verdict import pose_verdict
+from ..solvers._verdict import RESIDUAL_MAX, ROTATION_BOUND_DEG, SIGMA_FLOOR, TRANSLATION_BOUND_REL
 from . import _kernels
 from ._ransac import DEFAULT_SEED, RansacOptions, RansacResult, ransac
 
@@ -74,10 +74,7 @@ class PoseEstimator:
         _, _, _, G, W, resid, dof = pol_slice_arrays(lines.d, lines.m, obs.slice_line, obs.slice_normal,
                                                       obs.event_slice, obs.event_bearing, np.arange(S), False)[:7]
         self.G, self.W, self.fit_resid, self.fit_dof = G, W, resid, dof
-        self.cnt = np.bincount(obs.event_slice, minlength=S).astype(float)
-        hsum = np.stack([np.bincount(obs.event_slice, weights=obs.event_bearing[:, i], minlength=S)
-                         for i in range(3)], axis=1)
-        self.hbar = hsum / np.maximum(self.cnt, 1.0)[:, None]
+        self.cnt, self.hbar = _kernels.slice_means(obs.event_slice, obs.event_bearing, S)
         self.D = np.ascontiguousarray(lines.d, dtype=float)
         self.Mo = np.ascontiguousarray(lines.m, dtype=float)
         self.N = np.ascontiguousarray(obs.slice_normal, dtype=float)
@@ -117,13 +114,9 @@ class PoseEstimator:
 
     def _pair_tables(self) -> None:
         """Pairwise parallel and coplanar flags of the lines (L, L), once."""
-        d, m = self.lines.d, self.lines.m
-        nd = np.linalg.norm(d, axis=1)
-        self._dn = np.ascontiguousarray(d / nd[:, None])
-        mn = m / nd[:, None]
-        self._parallel = np.linalg.norm(np.cross(self._dn[:, None], self._dn[None]), axis=-1) < PARALLEL_TOL
-        scale = 1.0 + np.max(np.linalg.norm(mn, axis=1))
-        self._coplanar = np.abs(self._dn @ mn.T + mn @ self._dn.T) < PARALLEL_TOL * scale
+        self._dn, self._parallel, self._coplanar = _kernels.pair_tables(
+            np.ascontiguousarray(self.lines.d, dtype=float), np.ascontiguousarray(self.lines.m, dtype=float),
+            PARALLEL_TOL)
 
     def generate_models(self, samples: NDArray[np.int64]) -> tuple[Array, Array]:
         """Every real rotation of each sample with its sample's translation ``(R (K, 3, 3), t (K, 3))``."""
@@ -184,21 +177,43 @@ class PoseEstimator:
                                                 np.ascontiguousarray(model[1], dtype=float), self.focal, GN_STEPS)
         return R, t
 
-    def rotation_bound_deg(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> float:
-        """3-sigma rotation bound (degrees) of ``sigma^2 (J'J)^-1`` on the inlier slices' events (as
-        :func:`~eventgeom.solvers._verdict.pose_verdict`: ``sigma^2`` the larger of the residual and
-        the plane fits' noise estimates)."""
-        _, _, cost, JtJ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
-                                                     np.ascontiguousarray(model[0], dtype=float),
-                                                     np.ascontiguousarray(model[1], dtype=float), self.focal, 0)
-        E = float(self.cnt[inliers].sum())
-        s2_fit = self.f2 * float(self.fit_resid[inliers].sum()) / max(float(np.maximum(self.fit_dof[inliers], 0).sum()), 1.0)
-        s2 = max(cost / max(E - 6.0, 1.0), s2_fit, 1e-12)
+    def verdict(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> dict[str, Any]:
+        """The solvers' pose verdict (:func:`~eventgeom.solvers._verdict.pose_verdict`, same rules and
+        constants) on the inlier slices, from compiled sums and the Gauss-Newton ``J'J`` of the local
+        optimisation (the per-event distance rows' ``J'J`` exactly). Returns ``reliable``, ``reasons``,
+        ``rotation_bound_deg``, ``translation_bound``, ``covariance`` (6, 6; ``(delta, t)``)."""
+        R, t = np.ascontiguousarray(model[0], dtype=float), np.ascontiguousarray(model[1], dtype=float)
+        _, _, _, JtJ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers, R, t, 1.0, 0)
+        E, front, sse, fit, dof_fit, depth = _kernels.verdict_terms(
+            self.D, self.Mo, self.sl, self.N, self.obs.event_slice, self.obs.event_bearing, inliers, R, t)
+        s2_pose = sse / max(E - 6, 1)
+        s2_fit = fit / dof_fit if dof_fit > 0 else math.nan
+        reasons = []
+        if not front >= MIN_FRONT:
+            reasons.append(f"cheirality: {100 * (1 - front):.0f} % of the events are behind the camera")
+        if dof_fit > 0:
+            ratio = math.sqrt(s2_pose / max(s2_fit, SIGMA_FLOOR**2))
+            if ratio > RESIDUAL_MAX and s2_pose > SIGMA_FLOOR**2:
+                reasons.append(f"residual: the events lie {ratio:.1f} times farther from the projected lines than "
+                               f"the event-plane fits' noise")
+        s2 = max(s2_pose, s2_fit if dof_fit > 0 else 0.0, SIGMA_FLOOR**2)
         w, V = np.linalg.eigh(JtJ)
         if not np.all(np.isfinite(w)) or w[0] <= 1e-13 * max(w[-1], 1e-300):
-            return math.inf
-        cov = s2 * (V / w) @ V.T
-        return float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
+            cov = np.full((6, 6), np.inf)
+            rb = tb = math.inf
+        else:
+            cov = s2 * (V / w) @ V.T
+            rb = float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
+            Jc = -R.T @ np.concatenate([np.cross(np.eye(3), t), np.eye(3)], axis=1)
+            tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(Jc @ cov @ Jc.T)[-1], 0.0)))
+        if not rb <= ROTATION_BOUND_DEG:
+            reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
+                           "degenerate or too few events)")
+        if not tb <= TRANSLATION_BOUND_REL * max(depth, 1e-300):
+            reasons.append(f"translation bound: 3 sigma = {tb:.3g} > {TRANSLATION_BOUND_REL} x the distance to the "
+                           f"lines ({depth:.3g})")
+        return {"reliable": not reasons, "reasons": tuple(reasons), "rotation_bound_deg": rb,
+                "translation_bound": tb, "covariance": cov}
 
 
 def _check(lines: Any, obs: Any, threshold_px: float, focal: float, prior: Any) -> None:
@@ -273,12 +288,13 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
         return none(f"best pose has {n_in} inlier slices, fewer than the minimum {need}", {"n_inliers": n_in})
     if n_lines < MIN_LINES_FOUND:
         return none(f"best pose's inliers are of {n_lines} lines, fewer than {MIN_LINES_FOUND}")
-    rb = est.rotation_bound_deg(out.model, sl)
+    verdict = est.verdict(out.model, sl)
+    rb = verdict["rotation_bound_deg"]
     detail = {"rms_px": float(np.sqrt(np.mean(r2[ev]))) if ev.any() else math.inf, "rotation_bound_deg": rb,
               "n_inliers": n_in, "prior_score": out.prior_score}
     if not rb <= ROTATION_BOUND_FOUND_DEG:
         return none(f"best pose's 3-sigma rotation bound {rb:.3g} deg exceeds {ROTATION_BOUND_FOUND_DEG} deg", detail)
-    pose = Pose(out.model[0], out.model[1])
-    verdict = pose_verdict(lines, obs.select(sl), pose, 1.0)
-    detail["reasons"] = verdict.reasons
-    return RansacResult(pose, sl, ev, out.score, reliable=verdict.reliable, detail=detail, **stats)
+    detail["reasons"] = verdict["reasons"]
+    detail["covariance"] = verdict["covariance"]
+    return RansacResult(Pose(out.model[0], out.model[1]), sl, ev, out.score, reliable=verdict["reliable"],
+                        detail=detail, **stats)

@@ -417,8 +417,8 @@ def pol_slice_arrays(D, Mo, sl, n, es, h, pos, with_sv):  # pragma: no cover - c
 
 # ---------------------------------------------------------------------------- three slices, univariate
 @jit
-def _frame_to(u, axis):  # pragma: no cover - compiled
-    """A rotation ``Q`` (3, 3) with ``Q u = |u| e_axis`` (axis 0: e_x, 2: e_z); rows orthonormal."""
+def _frame_to(u, axis, Q):  # pragma: no cover - compiled
+    """A rotation ``Q`` (3, 3, filled) with ``Q u = |u| e_axis`` (axis 0: e_x, 2: e_z); rows orthonormal."""
     nu = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
     z0, z1, z2 = u[0] / nu, u[1] / nu, u[2] / nu
     # a helper axis least aligned with u
@@ -432,7 +432,6 @@ def _frame_to(u, axis):  # pragma: no cover - compiled
     nx = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
     y0, y1, y2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0  # z x x
-    Q = np.empty((3, 3))
     if axis == 2:  # rows x, y, z (right-handed: x cross y = z)
         Q[0, 0], Q[0, 1], Q[0, 2] = x0, x1, x2
         Q[1, 0], Q[1, 1], Q[1, 2] = y0, y1, y2
@@ -441,7 +440,6 @@ def _frame_to(u, axis):  # pragma: no cover - compiled
         Q[0, 0], Q[0, 1], Q[0, 2] = z0, z1, z2
         Q[1, 0], Q[1, 1], Q[1, 2] = x0, x1, x2
         Q[2, 0], Q[2, 1], Q[2, 2] = y0, y1, y2
-    return Q
 
 
 @jit
@@ -561,8 +559,11 @@ def _real_poly_roots(c, deg, out, seq, degs, st_a, st_b, st_va, st_vb, st_d):  #
         if nr == 1 and fa != 0.0 and fb != 0.0 and (fa > 0.0) != (fb > 0.0):
             # one simple root in (a, b): Newton kept inside the bracket, bisection otherwise
             lo, hi = (a, b) if fa < 0.0 else (b, a)
-            x = 0.5 * (a + b)
-            for _ in range(100):
+            x = a - fa * (b - a) / (fb - fa)  # secant start
+            if not a < x < b:
+                x = 0.5 * (a + b)
+            close = False
+            for _ in range(60):
                 f = seq[0, deg]
                 df = 0.0
                 for k in range(deg - 1, -1, -1):
@@ -574,13 +575,19 @@ def _real_poly_roots(c, deg, out, seq, degs, st_a, st_b, st_va, st_vb, st_d):  #
                     lo = x
                 else:
                     hi = x
-                xn = x - f / df if df != 0.0 else 0.5 * (lo + hi)
+                dx = f / df if df != 0.0 else np.inf
+                if close or abs(dx) <= 1e-15 * max(abs(x), 1.0):
+                    # one Newton step after a step below 1e-9 (quadratic convergence: ~1e-16)
+                    if abs(dx) < 1e-6 * max(abs(x), 1.0):
+                        x -= dx
+                    break
+                xn = x - dx
                 if not (min(lo, hi) < xn < max(lo, hi)):
                     xn = 0.5 * (lo + hi)
-                if abs(xn - x) <= 1e-15 * max(abs(x), 1.0) or abs(hi - lo) <= 1e-15 * max(abs(x), 1.0):
-                    x = xn
-                    break
+                step = abs(xn - x)
                 x = xn
+                if step <= 1e-9 * max(abs(x), 1.0) or abs(hi - lo) <= 1e-15 * max(abs(x), 1.0):
+                    close = True
             if n_out < out.shape[0]:
                 out[n_out] = x
                 n_out += 1
@@ -651,8 +658,10 @@ def _p3l(n, d, R_out, work, istack):  # pragma: no cover - compiled
     equation for every ``alpha, beta``; the other two are bilinear in ``(cos, sin, 1)`` of
     ``alpha`` and of ``beta``; eliminating ``beta`` leaves a degree-8 polynomial in
     ``tan((alpha - alpha0) / 2)`` (the 8 solutions), solved by :func:`real_poly_roots`."""
-    Qn = _frame_to(n[0], 2)
-    Qd = _frame_to(d[0], 0)
+    Qn = work[300:309].reshape((3, 3))
+    Qd = work[309:318].reshape((3, 3))
+    _frame_to(n[0], 2, Qn)
+    _frame_to(d[0], 0, Qd)
     As = work[0:18].reshape((2, 3, 3))
     P = work[18:27]
     wc = work[27:42].reshape((3, 5))
@@ -693,11 +702,7 @@ def _p3l(n, d, R_out, work, istack):  # pragma: no cover - compiled
     nr = _real_poly_roots(P, deg, roots, seq, istack[192:201], st_a, st_b, istack[0:64], istack[64:128],
                           istack[128:192])
     cnt = 0
-    Rab = fwork[0:9].reshape((3, 3))
-    QnT = fwork[9:18].reshape((3, 3))
-    for i in range(3):
-        for j in range(3):
-            QnT[i, j] = Qn[j, i]
+    T = fwork[0:9].reshape((3, 3))
     for q in range(nr):
         x = roots[q]
         w0 = _peval(wc[0], 4, x)
@@ -711,14 +716,17 @@ def _p3l(n, d, R_out, work, istack):  # pragma: no cover - compiled
         den = 1.0 + x * x
         cg, sg_ = (1.0 - x * x) / den, 2.0 * x / den
         c_a, s_a = ca * cg - sa * sg_, sa * cg + ca * sg_
-        # Rz(alpha) Rx(beta)
-        Rab[0, 0], Rab[0, 1], Rab[0, 2] = c_a, -s_a * cb, s_a * sb
-        Rab[1, 0], Rab[1, 1], Rab[1, 2] = s_a, c_a * cb, -c_a * sb
-        Rab[2, 0], Rab[2, 1], Rab[2, 2] = 0.0, sb, cb
-        R = mm3(mm3(QnT, Rab), Qd)
-        if cnt < R_out.shape[0]:
-            R_out[cnt] = R
-            cnt += 1
+        if cnt >= R_out.shape[0]:
+            break
+        # T = Rz(alpha) Rx(beta) Qd (rows of Rz Rx: (c_a, -s_a cb, s_a sb), (s_a, c_a cb, -c_a sb), (0, sb, cb))
+        for j in range(3):
+            T[0, j] = c_a * Qd[0, j] - s_a * cb * Qd[1, j] + s_a * sb * Qd[2, j]
+            T[1, j] = s_a * Qd[0, j] + c_a * cb * Qd[1, j] - c_a * sb * Qd[2, j]
+            T[2, j] = sb * Qd[1, j] + cb * Qd[2, j]
+        for i in range(3):  # R = Qn' T
+            for j in range(3):
+                R_out[cnt, i, j] = Qn[0, i] * T[0, j] + Qn[1, i] * T[1, j] + Qn[2, i] * T[2, j]
+        cnt += 1
     return cnt
 
 
