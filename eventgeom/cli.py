@@ -253,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     _register("eventgeom.realdata.render", real_sub, "render")
     _register("eventgeom.realdata.pipeline", real_sub, "track")
     _register("eventgeom.realdata.datasets", sub, "data")
+    _register("eventgeom.tracking._cli", sub, "track")
     return parser
 
 
