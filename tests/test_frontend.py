@@ -8,7 +8,8 @@ from eventgeom import DegenerateError, PinholeCamera, Pose, Velocity, frontend
 from eventgeom.geometry import skew, so3_exp, so3_log
 from eventgeom.io import EventArray
 from eventgeom.linemap import LineMap
-from eventgeom.simulate import KIND_CLUTTER, event_stream, random_line_map, random_trajectory
+from eventgeom.simulate import (KIND_CLUTTER, constant_velocity_trajectory, event_stream, random_line_map,
+                                random_trajectory)
 from eventgeom.solvers import abs_pol
 
 CAM = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
@@ -62,8 +63,8 @@ def test_association_precision_recall_at_the_true_prediction():
         assert np.mean(a.label[clutter] < 0) > 0.95
         assert c["visible_segments"] == len(m) and not a.reasons
     precision, recall = tot[0] / tot[1], tot[0] / tot[2]
-    # pooled over ~21k line events: binomial std ~0.06 % (precision), ~0.12 % (recall); measured on 8 other
-    # seeds: 99.4 % and 97.9 %
+    # pooled over ~21k line events: binomial std ~0.06 % (precision), ~0.12 % (recall); measured on 12 other
+    # seeds (6 3D, 6 planar): 99.4 % and 96.6 %
     assert precision >= 0.99, precision
     assert recall >= 0.95, recall
 
@@ -98,6 +99,137 @@ def test_association_from_a_perturbed_prediction_with_its_covariance():
     assert precision >= 0.99, precision
     assert recall >= 0.95, recall
     assert recall > tot_narrow[0] / tot_narrow[2] + 0.05  # the covariance's gates do the work
+
+
+def test_dense_maps_lose_recall_at_crossings_not_precision_to_wrong_lines():
+    """20-line maps: what is lost are ambiguous events where two same-polarity projections cross (no
+    position tells them apart) and clutter inside the gates; events given a wrong line stay rare."""
+    tot = np.zeros(3)
+    wrong = ambiguous_near = ambiguous = 0
+    for seed, kind in SCENES[:2]:
+        _, m, _, s, pose, vel = _window(seed + 100, kind, n_lines=20)
+        a = frontend.associate(s.events, CAM, m, pose, vel, t0=T_MID)
+        tot += _scores(a, s)
+        line = s.line_index >= 0
+        wrong += np.count_nonzero((a.label >= 0) & line & (a.label != s.line_index))
+        # distance of each ambiguous line event to the nearest *other* segment at the prediction
+        amb = np.flatnonzero(line & (a.status == frontend.STATUS_AMBIGUOUS))
+        ambiguous += amb.size
+        tab = frontend.pixel_table(CAM)
+        uv = tab.uv[s.events.y[amb].astype(np.int64) * CAM.width + s.events.x[amb]]
+        A, B, _ = frontend.project_segments(m, CAM, pose, vel, T_MID, s.events.t[amb], 1e-3)
+        d = B - A
+        w = uv[:, None, :] - A
+        f = np.clip(np.sum(w * d, -1) / np.maximum(np.sum(d * d, -1), 1e-12), 0, 1)
+        dist = np.linalg.norm(w - f[..., None] * d, axis=-1)
+        dist[np.arange(amb.size), s.line_index[amb]] = np.inf
+        ambiguous_near += np.count_nonzero(dist.min(axis=1) <= 3.0 + 1e-9)
+    precision, recall = tot[0] / tot[1], tot[0] / tot[2]
+    # measured: 98.1 % / 90.0 % (12 other seeds: 98.2 % / 90.2 %); wrong lines 0.7 % of line events
+    assert precision >= 0.975 and recall >= 0.88, (precision, recall)
+    assert wrong <= 0.012 * tot[2], wrong / tot[2]
+    assert ambiguous_near == ambiguous  # every ambiguous line event has a second segment within its gate
+
+
+def test_likelihood_ambiguity_test():
+    cam, m = _two_segment_scene()  # verticals at u = 369.5 and 375.5 (6 px apart)
+    u = np.array([371, 372, 373, 370])
+    ev = EventArray(np.linspace(0, 1e-3, u.size), u, np.full(u.size, 200), np.zeros(u.size, np.int8))
+
+    def run(**kw):
+        return frontend.associate(ev, cam, m, Pose.identity(), Velocity.zero(), t0=0.0, gate_px=5.0, polarity=False,
+                                  **kw)
+    a = run()
+    # d = (1.5, 4.5): log-odds 9 (a distance ratio of 0.33); (2.5, 3.5): 3; (3.5, 2.5): 3 for the other; (0.5, 5.5)
+    assert a.label.tolist() == [1, 1, 2, 1] and np.all(a.status == frontend.STATUS_ASSIGNED)
+    b = run(ambiguity_odds=50.0)  # ln 50 = 3.9: the two middle events are ambiguous
+    assert b.label.tolist() == [1, -1, -1, 1] and b.status[1] == b.status[2] == frontend.STATUS_AMBIGUOUS
+    c = run(noise_px=2.0)  # a noisier sensor: the same distances say less
+    assert c.label.tolist() == [1, -1, -1, 1]
+    assert run(ambiguity_ratio=0.3).label.tolist() == [-1, -1, -1, 1]  # the scale-free ratio test on top
+    for bad in ({"ambiguity_odds": 0.5}, {"noise_px": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            run(**bad)
+
+
+def test_segments_leaving_the_view_at_an_absolute_clock():
+    """A fast pan (constant velocity, 1000 deg/s over 40 ms) moves segments out of the image and others
+    in; timestamps on a Unix-like clock (1.7e9 s)."""
+    T0 = 1.7e9
+    tot = np.zeros(3)
+    changed = 0
+    for seed in (0, 1):
+        rng = np.random.default_rng(seed)
+        m = random_line_map(rng, 8, "3d")
+        pose = random_trajectory(rng, 0.1, 10.0, look_at=m, t0=0.0).pose_at(0.05)
+        vel = Velocity(np.array([0.0, np.radians(1000.0), 0.0]), np.zeros(3))
+        tr = constant_velocity_trajectory(pose, vel, 0.04, t0=T0)
+        s = event_stream(rng, m, tr, CAM, t_start=T0, t_end=T0 + 0.04, pixel_noise=1.0, clutter_fraction=0.2,
+                         threshold_px=4.0)
+        a = frontend.associate(s.events, CAM, m, pose, vel, t0=T0)
+        tot += _scores(a, s)
+        A, B, _ = frontend.project_segments(m, CAM, pose, vel, T0, np.array([T0, T0 + 0.04]), 1e-3)
+        box = np.array([CAM.width, CAM.height])
+        inside = np.all((A > 0) & (A < box), -1) & np.all((B > 0) & (B < box), -1)  # (2, L) wholly in view
+        changed += np.count_nonzero(inside[0] != inside[1])
+        assert np.all(np.abs(frontend.process_window(s.events, CAM, m, pose, vel, t0=T0)[0].event_time - T0 - 0.02)
+                      <= 0.02 + 1e-6)
+    assert changed >= 4  # segments did leave (or enter) the view during the windows
+    # measured: 99.5 % / 96.8 %
+    assert tot[0] / tot[1] >= 0.99 and tot[0] / tot[2] >= 0.95, tot
+
+
+def test_occlusion_and_heavy_clutter():
+    rng = np.random.default_rng(7)
+    m = random_line_map(rng, 8, "3d")
+    tr = random_trajectory(rng, 0.1, 200.0, look_at=m, t0=T_START)
+    a_, b_ = T_MID - 0.005, T_MID + 0.005
+    occ = [(0, a_, T_MID), (2, T_START, T_START + 0.1)]  # line 0 hidden in the first half, line 2 throughout
+    s = event_stream(rng, m, tr, CAM, t_start=a_, t_end=b_, pixel_noise=1.0, clutter_fraction=0.5, occlusions=occ)
+    a = frontend.associate(s.events, CAM, m, tr.pose_at(T_MID), tr.velocity_at(T_MID, smoothing=1e-3), t0=T_MID)
+    first = s.events.t < T_MID
+    n0_hidden, n0_seen = np.count_nonzero((a.label == 0) & first), np.count_nonzero((a.label == 0) & ~first)
+    # while hidden only clutter inside its gate (measured 8 events hidden, 1431 seen; line 2: 0.2 %)
+    assert n0_seen > 50 and n0_hidden <= 0.02 * n0_seen
+    assert np.count_nonzero(a.label == 2) <= 0.005 * np.count_nonzero(a.label >= 0)
+    clutter = s.kind == KIND_CLUTTER
+    # half of the events are clutter: ~1-2 % of them fall inside a gate with the segment's polarity (measured 1.2 %)
+    assert np.mean(a.label[clutter] >= 0) < 0.025
+    tp, got, n_line = _scores(a, s)
+    assert tp / n_line >= 0.94 and tp / got >= 0.975, (tp / got, tp / n_line)  # measured 96.4 % / 98.6 %
+
+
+def test_plane_fits_reject_outliers():
+    """The compiled slice fit: Tukey IRLS then TLS on the inliers equals the smallest eigenvector of the
+    inliers' scatter; gross outliers are flagged, not fitted."""
+    from eventgeom.frontend import _kernels
+
+    rng = np.random.default_rng(3)
+    n_true = np.array([0.3, -0.8, 0.2])
+    n_true /= np.linalg.norm(n_true)
+    starts, hs = [0], []
+    for k in (60, 200, 500):
+        xy = rng.uniform(-0.3, 0.3, (k, 2))
+        # points on the plane n . (x, y, 1) = 0 plus 1 px noise at f = 500, then 20 % outliers
+        y = -(n_true[0] * xy[:, 0] + n_true[2]) / n_true[1] + rng.normal(0, 1 / 500, k)
+        h = np.stack([xy[:, 0], y, np.ones(k)], 1)
+        out = rng.random(k) < 0.2
+        h[out, 1] += rng.uniform(0.02, 0.1, out.sum()) * rng.choice([-1, 1], out.sum())
+        hs.append(h)
+        starts.append(starts[-1] + k)
+    h = np.concatenate(hs)
+    n, sig, C, tm, l1, l2, cnt, inl = _kernels.fit_slices(h, np.linspace(0, 1, len(h)), np.array(starts), 3, 4.685,
+                                                          2.5, 0.3 / 500)
+    for s in range(3):
+        sl = slice(starts[s], starts[s + 1])
+        hi = h[sl][inl[sl]]
+        hn = hi / np.linalg.norm(hi, axis=1, keepdims=True)
+        ref = np.linalg.eigh(hn.T @ hn)[1][:, 0]
+        assert abs(abs(ref @ n[s]) - 1) < 1e-12
+        assert np.degrees(np.arccos(min(abs(n[s] @ n_true), 1.0))) < 0.1  # measured 0.012-0.017 deg
+        k = starts[s + 1] - starts[s]
+        assert inl[sl].sum() == cnt[s] and 0.75 * k <= cnt[s] <= 0.85 * k  # 20 % outliers, 1 % of inliers cut
+        assert 0.7 / 500 < sig[s] < 1.1 / 500  # 1 px along y, times |n_y| = 0.93, trimmed: measured 0.87-0.93 px
 
 
 def _two_segment_scene():

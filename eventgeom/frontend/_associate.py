@@ -1,10 +1,11 @@
 """Event-to-segment association at each event's own time (constant-velocity prediction).
 
 Segments are projected (ideal pinhole pixels, i.e. undistorted) at ``K`` uniform time knots over
-the window and interpolated linearly in between (``K`` doubled until the interpolation is within
+the window and interpolated linearly in between (``K`` raised until the interpolation is within
 ``max_interp_px`` of the exact projection); each event goes to the nearest projected *segment*
 (distance to the finite segment) within that segment's gate, unless a second gated segment is
-almost as close (``d1 > ambiguity_ratio * d2``). Entry point :func:`associate` -> :class:`Association`.
+nearly as likely under Gaussian pixel noise (``(d2^2 - d1^2) / (2 noise_px^2) < ln ambiguity_odds``).
+Entry point :func:`associate` -> :class:`Association`.
 """
 
 from __future__ import annotations
@@ -31,7 +32,9 @@ STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = (_kernels.STATUS_ASSIGNED, _
                                                      _kernels.STATUS_AMBIGUOUS)
 MAX_KNOTS = 129
 #: the first of the two passes (``refine``) runs on at most about this many events (a regular subsample)
-REFINE_SAMPLE = 16384
+REFINE_SAMPLE = 8192
+#: line fits of the refinement (each followed by a pass with the narrow gate; the last pass on all events)
+REFINE_FITS = 2
 #: a segment has a dominant polarity when >= POLARITY_PURITY of its >= POLARITY_MIN_EVENTS single-candidate
 #: events share it
 POLARITY_PURITY, POLARITY_MIN_EVENTS = 0.9, 20
@@ -50,7 +53,7 @@ class Association:
         Distance (undistorted pixels) to the nearest gated segment, ``inf`` when none.
     status : ndarray of int8, shape (N,)
         ``STATUS_ASSIGNED`` (0), ``STATUS_CLUTTER`` (1: no segment within its gate) or
-        ``STATUS_AMBIGUOUS`` (2: the ratio test failed).
+        ``STATUS_AMBIGUOUS`` (2: a second segment nearly as likely).
     counts : dict str -> int
         ``events``, ``assigned``, ``clutter``, ``ambiguous``, ``visible_segments`` (segments whose
         projection meets the image at some knot), ``knots``.
@@ -246,8 +249,9 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         Gate (undistorted px) of an exact prediction: the event noise's reach.
     k_sigma : float
         Sigmas of the propagated prediction uncertainty added to the gate.
-    ambiguity_ratio : float in (0, 1]
-        An event is ambiguous when a second gated segment is at ``d2`` with ``d1 > ratio * d2``.
+    ambiguity_ratio : float in [0, 1]
+        Also ambiguous when a second gated segment is at ``d2`` with ``d1 > ratio * d2`` (default 1:
+        this scale-free test off; the likelihood test below is the default one).
     near : float
         Depth (map unit) in front of which segments are seen.
     max_interp_px : float
@@ -260,7 +264,14 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
     refine : bool, optional
         Second pass: move each predicted segment onto the image line robustly fitted to its
         first-pass events, then associate again with ``gate_px`` (default: when ``covariance``
-        is given, i.e. when the first pass used wide gates).
+        is given, i.e. when the first pass used wide gates). The first pass and the refits use a
+        regular subsample of at most ~8k events; the last pass uses all.
+    noise_px : float
+        Std (undistorted px) of an event's distance to its segment (pixel noise and rounding).
+    ambiguity_odds : float >= 1
+        An event with two gated candidates at ``d1 <= d2`` is assigned only when the nearer one is this
+        many times more likely, ``exp((d2^2 - d1^2) / (2 noise_px^2)) >= ambiguity_odds``; otherwise it
+        is ambiguous (default 5: a posterior of >= 0.83 between the two).
 
     Returns
     -------
@@ -281,11 +292,14 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
     tab = pixel_table(camera)
     check_events(events, camera)
     for name, val, lo in (("gate_px", gate_px, 0.0), ("k_sigma", k_sigma, -1e-300), ("near", near, 0.0),
-                          ("max_interp_px", max_interp_px, 0.0), ("cell_px", cell_px, 0.0)):
+                          ("max_interp_px", max_interp_px, 0.0), ("cell_px", cell_px, 0.0),
+                          ("noise_px", noise_px, 0.0)):
         if not (np.isfinite(val) and val > lo):
             raise ValueError(f"{name} must be finite and > {max(lo, 0.0):g}, found {val!r}")
     if not (0.0 <= ambiguity_ratio <= 1.0):
         raise ValueError(f"ambiguity_ratio must be in [0, 1], found {ambiguity_ratio!r}")
+    if not (np.isfinite(ambiguity_odds) and ambiguity_odds >= 1.0):
+        raise ValueError(f"ambiguity_odds must be finite and >= 1, found {ambiguity_odds!r}")
     cov = _check_cov(covariance)
     N, L = len(events), len(line_map)
     if t0 is None:
@@ -332,9 +346,14 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         first = tuple(np.ascontiguousarray(a[::stride]) for a in full)
     label, dist, status = _decide(first, tab, grid, ta, inv_dt, A, B, vis, gate, *opts)
     if refine and grid is not None and np.any(status == STATUS_ASSIGNED):
-        A, B, moved = _corrected(first, tab, label, camera, ta, inv_dt, A, B)
-        gate = np.where(moved[None, :], float(gate_px), gate)
-        label, dist, status = _decide(full, tab, grid, ta, inv_dt, A, B, vis, gate, *opts)
+        # move the segments onto the lines fitted to the first pass, associate the (sub)sample again with
+        # the narrow gate, fit again (cleaner events: fewer neighbours and clutter inside the gates)
+        A0, B0, wide = A, B, gate
+        for it in range(REFINE_FITS):
+            A, B, moved = _corrected(first, tab, label, camera, ta, inv_dt, A0, B0)
+            gate = np.where(moved[None, :], float(gate_px), wide)
+            label, dist, status = _decide(full if it == REFINE_FITS - 1 else first, tab, grid, ta, inv_dt, A, B,
+                                          vis, gate, *opts)
     elif first is not full:
         label, dist, status = _decide(full, tab, grid, ta, inv_dt, A, B, vis, gate, *opts)
     cnt = np.bincount(status, minlength=3)

@@ -1,5 +1,6 @@
-"""Compiled inner loops of the front-end: a per-time-interval grid of projected segments and the
-event-to-segment assignment (nearest segment within its gate, ratio test).
+"""Compiled inner loops of the front-end: knot projections, event checks, a per-time-interval grid
+of projected segments, the event-to-segment assignment (nearest segment within its gate, likelihood
+test), the grouping of assigned events into slices and the robust plane fits.
 
 Segments are given by their undistorted pixel endpoints ``A, B`` (K, L, 2) at ``K`` uniform time
 knots; between knots endpoints are interpolated linearly. Cells of the grid list, per interval,
@@ -230,9 +231,9 @@ def assign(x, y, p, t, tab_uv, width, ta, inv_dt, seg, start, items, x0, y0, cel
 @jit
 def decide(lab1, lab2, d1s, d2s, p, pol, ratio2, inv2s2, log_odds, label, dist, status):  # pragma: no cover - compiled
     """Final label / distance (px) / status of every event: candidates whose segment has the other dominant
-    polarity (``pol`` (L,) 0 / 1, -1: none) are dropped; of two remaining candidates the one of larger
-    Gaussian likelihood ``logw[l] - d^2 inv2s2`` wins when it beats the other by ``log_odds`` and passes
-    the ratio test ``d1 <= ratio d2`` (squared distances); otherwise the event is ambiguous."""
+    polarity (``pol`` (L,) 0 / 1, -1: none) are dropped; of two remaining candidates the nearer wins when
+    its Gaussian log-likelihood ratio ``(d2 - d1) inv2s2`` (squared distances) reaches ``log_odds`` and
+    ``d1 <= ratio2 d2``; otherwise the event is ambiguous."""
     for e in range(lab1.shape[0]):
         a, b, da, db = lab1[e], lab2[e], d1s[e], d2s[e]
         if b >= 0 and pol[b] >= 0 and pol[b] != p[e]:
