@@ -123,7 +123,7 @@ def test_cli_writes_its_files(tmp_path, capsys):
 
     out = tmp_path / "out"
     code = main(["realdata", "track", "--windows", "20", "--methods", "refined", "--association", "truth",
-                 "--start", str(START), "--end", str(START + 0.06), "--out", str(out)])
+                 "--start", str(START), "--end", str(START + 0.06), "--no-tracker", "--out", str(out)])
     assert code == 0
     for name in ("per_window.csv", "summary.csv", "evo.csv", "real_pose_window_sizes.png",
                  "real_pose_error_truth_20ms.png", "real_pose_events_truth_20ms.png"):
@@ -142,3 +142,19 @@ def test_cli_user_errors_exit_2(tmp_path, capsys):
     assert main(["realdata", "track", "--windows", "0", "--out", str(tmp_path)]) == 2
     assert main(["realdata", "track", "--sequence", "poster_6dof", "--out", str(tmp_path)]) == 2
     assert "fetch" in capsys.readouterr().err
+
+
+def test_tracker_on_the_real_slice_is_scored(rec, wmap):
+    """The scoring of the tracker's result (its quality is measured in the notes, not asserted here)."""
+    tr = pipeline.run_tracker(rec, wmap, 0.02, start="truth")
+    s = tr.summary()
+    assert s["tracked"] + s["reinitialised"] + s["coasting"] + s["lost"] == s["windows"] == len(tr.track.times)
+    has = np.all(np.isfinite(tr.track.t), axis=1)
+    np.testing.assert_array_equal(np.isfinite(tr.rot_deg), has)
+    posed = has & np.array([not x.startswith("coasting") for x in tr.track.status])
+    if posed.any():
+        assert tr.lock_on == pytest.approx(tr.track.window_start[np.argmax(posed)] - tr.track.window_start[0])
+    else:
+        assert np.isnan(tr.lock_on)
+    with pytest.raises(ValueError, match="start"):
+        pipeline.run_tracker(rec, wmap, 0.02, start="nowhere")

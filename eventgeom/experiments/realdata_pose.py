@@ -17,7 +17,8 @@ from ..io import EcdRecording
 from ..realdata.pipeline import PoseRun, ground_truth_reference
 from ..realdata.wallmap import WallMap, project_points
 
-__all__ = ["TARGETS", "fig_events_at_estimate", "fig_error_vs_time", "fig_window_sizes", "save_figures"]
+__all__ = ["TARGETS", "fig_events_at_estimate", "fig_error_vs_time", "fig_window_sizes", "tracker_curve",
+           "save_figures"]
 
 #: Median targets per window length (ms): (rotation deg, camera centre cm).
 TARGETS = {20.0: (0.65, 1.0), 50.0: (0.55, 0.8)}
@@ -89,8 +90,9 @@ def fig_error_vs_time(rec: EcdRecording, wmap: WallMap, run: PoseRun, extra: dic
         ax[1].plot(run.t0[ok], run.centre_cm[m, ok], ".-", color=c, lw=0.8, ms=4,
                    label=f"{name} (median {np.median(run.centre_cm[m, ok]) if ok.any() else np.nan:.2f})")
     for label, (tt, rd, cc) in (extra or {}).items():
-        ax[0].plot(tt, rd, "s-", color=_COLOURS.get(label, "k"), lw=0.8, ms=3, label=label)
-        ax[1].plot(tt, cc, "s-", color=_COLOURS.get(label, "k"), lw=0.8, ms=3, label=label)
+        col = _COLOURS.get(label.split(" ")[0], "k")
+        ax[0].plot(tt, rd, "s-", color=col, lw=0.8, ms=3, label=f"{label}, {len(tt)} windows with a pose")
+        ax[1].plot(tt, cc, "s-", color=col, lw=0.8, ms=3, label=f"{label}, {len(tt)} windows with a pose")
     ax[0].plot(run.t0, ref["jitter_deg"], "k:", lw=1.2, label="ground-truth jitter (5 ms steps)")
     ax[0].plot(run.t0, ref["still_deg"], color="gray", lw=1.5, alpha=0.6, label="pose held still")
     ax[1].plot(run.t0, ref["still_cm"], color="gray", lw=1.5, alpha=0.6, label="pose held still")
@@ -160,9 +162,17 @@ def fig_window_sizes(runs: list[PoseRun]) -> Any:
     return fig
 
 
-def save_figures(rec: EcdRecording, wmap: WallMap, runs: list[PoseRun], out: Any, dpi: int = 110) -> list[Path]:
-    """Write ``real_pose_window_sizes.png``, ``real_pose_error_<assoc>_<ms>ms.png`` and
-    ``real_pose_events_<assoc>_<ms>ms.png`` (the refined estimate) into ``out``; returns the paths."""
+def tracker_curve(tr: Any) -> tuple[Any, Any, Any]:
+    """``(times, rot_deg, centre_cm)`` of a :class:`~eventgeom.realdata.pipeline.TrackerRun` where it has a pose."""
+    ok = np.isfinite(tr.rot_deg)
+    return np.asarray(tr.track.times)[ok], tr.rot_deg[ok], tr.centre_cm[ok]
+
+
+def save_figures(rec: EcdRecording, wmap: WallMap, runs: list[PoseRun], out: Any, dpi: int = 110,
+                 trackers: list[Any] | None = None) -> list[Path]:
+    """Write ``real_pose_window_sizes.png``, ``real_pose_error_<assoc>_<ms>ms.png`` (with the tracker runs of
+    the same window length, if given) and ``real_pose_events_<assoc>_<ms>ms.png`` (the refined estimate) into
+    ``out``; returns the paths."""
     import matplotlib.pyplot as plt
 
     out = Path(out)
@@ -178,7 +188,9 @@ def save_figures(rec: EcdRecording, wmap: WallMap, runs: list[PoseRun], out: Any
     save(fig_window_sizes(runs), "real_pose_window_sizes")
     for r in runs:
         tag = f"{r.association}_{1000 * r.width:g}ms"
-        save(fig_error_vs_time(rec, wmap, r), f"real_pose_error_{tag}")
+        extra = {f"tracker ({tr.start})": tracker_curve(tr) for tr in (trackers or [])
+                 if abs(tr.width - r.width) < 1e-9 and r.association == "frontend"}
+        save(fig_error_vs_time(rec, wmap, r, extra), f"real_pose_error_{tag}")
         method = "refined" if "refined" in r.methods else r.methods[0]
         if r.ok[r.method_index(method)].any():
             save(fig_events_at_estimate(rec, wmap, r, method), f"real_pose_events_{tag}")

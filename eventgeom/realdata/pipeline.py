@@ -141,8 +141,8 @@ class PoseRun:
         return self.t0[k], [Pose(self.R[m, i], self.t[m, i]) for i in k]
 
     def summary(self) -> list[dict[str, Any]]:
-        """One row per method: medians, 90th percentiles, counts (windows, kept, mirrors), median lines and
-        events used per window."""
+        """One row per method: medians and 90th percentiles of the kept estimates, medians of the reliable
+        ones, counts (windows, kept, reliable, mirrors), median lines and events used per window."""
         rows = []
         for m, name in enumerate(self.methods):
             ok = self.ok[m]
@@ -152,7 +152,9 @@ class PoseRun:
                 windows=int(self.t0.size), kept=int(ok.sum()), reliable=int(self.reliable[m].sum()),
                 mirrors=int(self.mirror[m].sum()),
                 med_rot_deg=_q(r, 50), p90_rot_deg=_q(r, 90), med_centre_cm=_q(c, 50), p90_centre_cm=_q(c, 90),
-                max_rot_deg=_q(r, 100), med_lines=_q(self.lines[m].astype(float), 50),
+                max_rot_deg=_q(r, 100), med_rot_deg_reliable=_q(self.rot_deg[m, self.reliable[m]], 50),
+                med_centre_cm_reliable=_q(self.centre_cm[m, self.reliable[m]], 50),
+                med_lines=_q(self.lines[m].astype(float), 50),
                 med_events=_q(self.events[m].astype(float), 50)))
         return rows
 
@@ -531,6 +533,7 @@ def register_cli(subparsers: Any) -> None:
     p.add_argument("--start", type=float, default=None, help="first time (s)")
     p.add_argument("--end", type=float, default=None, help="last time (s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-tracker", action="store_true", help="skip the tracker (eventgeom.track) runs")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cli_track)
 
@@ -618,13 +621,40 @@ def _cli_track(args: Any) -> int:
                 print(f"  {assoc:8s} {w:5g} ms {r['method']:8s} kept {r['kept']:3d}/{r['windows']:3d} "
                       f"mirrors {r['mirrors']}  median {r['med_rot_deg']:.3f} deg {r['med_centre_cm']:.3f} cm  "
                       f"({r['med_lines']:.0f} lines, {r['med_events']:.0f} events per window)")
+    trackers = [] if args.no_tracker else _cli_trackers(rec, wmap, windows, out)
     write_csv(per_window, out / "per_window.csv")
     write_csv(summary, out / "summary.csv")
     write_csv(evo_rows, out / "evo.csv")
     if not args.no_figures and any(r.t0.size for r in runs):
         from ..experiments import realdata_pose
 
-        realdata_pose.save_figures(rec, wmap, [r for r in runs if r.t0.size], out)
-    print(f"realdata track: wrote {out}/per_window.csv, summary.csv, evo.csv, tum/*.tum"
+        realdata_pose.save_figures(rec, wmap, [r for r in runs if r.t0.size], out, trackers=trackers)
+    print(f"realdata track: wrote {out}/per_window.csv, summary.csv, evo.csv, tracker.csv, tum/*.tum"
           + ("" if args.no_figures else ", real_pose_*.png"))
     return 0
+
+
+def _cli_trackers(rec: EcdRecording, wmap: Any, windows: tuple[float, ...], out: Path) -> list[TrackerRun]:
+    """The tracker from the ground truth and cold, per window length: ``tracker.csv`` and TUM files."""
+    from ..io import write_tum_poses
+
+    runs, rows = [], []
+    for w in windows:
+        for start in ("truth", "cold"):
+            try:
+                tr = run_tracker(rec, wmap, w / 1000.0, start=start)
+            except (ValueError, DegenerateError) as exc:
+                print(f"  tracker {start} {w:g} ms: not run: {exc}")
+                continue
+            runs.append(tr)
+            s = tr.summary()
+            rows.append(s)
+            ok = np.all(np.isfinite(tr.track.t), axis=1)
+            if ok.sum() >= 2:
+                write_tum_poses(out / "tum" / f"tracker_{start}_{w:g}ms.tum", tr.track.times[ok],
+                                [Pose(R, t) for R, t in zip(tr.track.R[ok], tr.track.t[ok])])
+            print(f"  tracker from {start:5s} {w:5g} ms: tracked {s['tracked']}, reinitialised {s['reinitialised']}, "
+                  f"coasting {s['coasting']}, lost {s['lost']} of {s['windows']}; lock-on {s['lock_on_s']:.3f} s; "
+                  f"median {s['med_rot_deg']:.3f} deg {s['med_centre_cm']:.3f} cm")
+    write_csv(rows, out / "tracker.csv")
+    return runs
