@@ -576,6 +576,9 @@ def _find_sequence(sequence: str, data: str | None) -> tuple[Path, str]:
     except (KeyError, ValueError):
         full = None
     if full is not None:
+        if sequence != "shapes_rotation" and not (Path(full) / "map.txt").is_file():
+            raise UserError(f"--sequence {sequence}: no wall map in {full}; build it with "
+                            f"'python -m eventgeom realdata map --sequence {sequence}'")
         return Path(full), f"the full fetched sequence {sequence} ({full})"
     if sequence != "shapes_rotation":
         raise UserError(f"--sequence {sequence}: not fetched and no wall map ships for it; run "
@@ -599,7 +602,7 @@ def _cli_track(args: Any) -> int:
     folder, what = _find_sequence(args.sequence, args.data)
     print(f"realdata track: {what}")
     rec = load_ecd(folder)
-    wmap = load_map()
+    wmap = load_map(folder / "map.txt" if (folder / "map.txt").is_file() else None)
     summary, per_window, evo_rows = [], [], []
     runs = []
     for assoc in assocs:
