@@ -8,8 +8,13 @@ from eventgeom import DegenerateError, PinholeCamera, Pose, Velocity, frontend
 from eventgeom.geometry import skew, so3_exp, so3_log
 from eventgeom.io import EventArray
 from eventgeom.linemap import LineMap
-from eventgeom.simulate import (KIND_CLUTTER, constant_velocity_trajectory, event_stream, random_line_map,
-                                random_trajectory)
+from eventgeom.simulate import (
+    KIND_CLUTTER,
+    constant_velocity_trajectory,
+    event_stream,
+    random_line_map,
+    random_trajectory,
+)
 from eventgeom.solvers import abs_pol
 
 CAM = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))

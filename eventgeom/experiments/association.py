@@ -14,6 +14,7 @@ import hashlib
 import json
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +76,8 @@ def score(assoc: Association, stream: EventStream) -> dict[str, int]:
     truth = stream.line_index
     got = assoc.label >= 0
     line = truth >= 0
-    return {"line_events": int(line.sum()), "assigned": int(got.sum()), "right": int(np.sum(got & (assoc.label == truth))),
+    return {"line_events": int(line.sum()), "assigned": int(got.sum()),
+            "right": int(np.sum(got & (assoc.label == truth))),
             "fp_clutter": int(np.sum(got & ~line)), "fp_wrong": int(np.sum(got & line & (assoc.label != truth))),
             "ambiguous_line": int(np.sum(line & (assoc.status == STATUS_AMBIGUOUS))),
             "missed_line": int(np.sum(line & ~got & (assoc.status != STATUS_AMBIGUOUS)))}
@@ -169,8 +171,8 @@ def throughput(repeat: int = 5, speeds: Any = (300.0, 1000.0), kinds: Any = ("3d
             for pred in ("true", "perturbed"):
                 pose, cov = (w.pose, None) if pred == "true" else (w.predicted, w.covariance)
                 for step, fn in (("associate", associate), ("process_window", process_window)):
-                    wall, cpu = _rates(lambda fn=fn, pose=pose, cov=cov: fn(ev, CAMERA, w.line_map, pose, w.velocity,
-                                                                              t0=w.t0, covariance=cov), n, repeat)
+                    call = partial(fn, ev, CAMERA, w.line_map, pose, w.velocity, t0=w.t0, covariance=cov)
+                    wall, cpu = _rates(call, n, repeat)
                     rows.append(dict(speed=speed, kind=kind, step=step, prediction=pred, events=n,
                                      wall_Mev_s=wall / 1e6, cpu_Mev_s=cpu / 1e6))
     return pd.DataFrame(rows)

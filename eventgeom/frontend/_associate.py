@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from .._checks import as_array
 from ..camera import PinholeCamera
-from ..geometry import Pose, Velocity, so3_exp
+from ..geometry import Pose, Velocity
 from ..io import EventArray
 from ..linemap import LineMap
 from . import _kernels
