@@ -71,7 +71,8 @@ def _row(win: ColdStartWindow, res: Any, **extra: Any) -> dict[str, Any]:
                hypotheses=res.hypotheses, verified=res.verified, n_events=res.n_events,
                explained=res.events_explained, detected_explained=res.detected_explained,
                lines_matched=res.lines_matched, coverage=res.coverage, rot_deg=np.nan, pos_rel=np.nan,
-               reason=res.reason, **extra)
+               search_cpu_ms=1e3 * res.detail.get("timing", {}).get("search_verify_cpu", 0.0), reason=res.reason,
+               **extra)
     if res.found:
         rot, _, rel = pose_errors(res.pose, win.trajectory.pose_at(res.t0), win.line_map)
         row.update(rot_deg=rot, pos_rel=rel)
@@ -85,9 +86,9 @@ def coldstart_trials(n: int, map_sizes: Any = (10, 20, 30, 50), kinds: Any = ("3
                      options: Any = None, progress: bool = False) -> Any:
     """``n`` seeded trials per (map size, kind): one row each (pandas DataFrame).
 
-    Columns: ``kind, n_lines, seed, found, right, wrong, rot_deg, pos_rel, time_ms, detections,
-    triples, hypotheses, verified, n_events, explained, detected_explained, lines_matched, coverage,
-    reason``. ``fast`` caps ``n`` at 3. The first call in a process loads the compiled kernels (not
+    Columns: ``kind, n_lines, seed, found, right, wrong, rot_deg, pos_rel, time_ms, cpu_ms,
+    search_cpu_ms, detections, triples, hypotheses, verified, n_events, explained,
+    detected_explained, lines_matched, coverage, reason``. ``fast`` caps ``n`` at 3. The first call in a process loads the compiled kernels (not
     counted: one untimed warm-up trial runs first).
     """
     import pandas as pd

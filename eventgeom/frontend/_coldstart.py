@@ -69,6 +69,9 @@ class ColdStartOptions:
         Association gates (px) of the successive refinement passes (associate at the pose, fit one
         event plane per segment, LM on the pose cost); then up to ``max_extra_passes`` more at the
         last gate until the pose moves < 0.02 deg and < 1e-3 of the map's size (else not accepted).
+    refine_keep : float
+        After two passes the refinement goes on only if this fraction of the events on detected
+        segments is explained (a wrong hypothesis is dropped early).
     min_lines, min_explained, min_coverage, min_line_events
         Acceptance (calibrated on wrong hypotheses, ``notes/coldstart.md``): at least ``min_lines``
         segments with ``min_line_events`` explained events each, a fraction ``min_explained`` of the
@@ -76,6 +79,9 @@ class ColdStartOptions:
         length of all visible segments with events near it.
     time_budget : float
         Seconds of search and verification (after the detection) before "not found".
+    cpu_clock : bool
+        Measure the budget in this process's CPU time instead of wall time (for studies on a shared
+        machine, where wall time is inflated by other jobs).
     near : float
         Depth (map unit) in front of the camera where segments are seen.
     joint_passes : int
@@ -100,12 +106,14 @@ class ColdStartOptions:
     verify_px: float = 3.0
     refine_trigger: float = 0.55
     refine_gates_px: tuple[float, ...] = (10.0, 8.0, 6.0, 4.0, 3.0)
+    refine_keep: float = 0.8
     max_extra_passes: int = 4
     min_lines: int = 5
     min_explained: float = 0.93
     min_coverage: float = 0.8
     min_line_events: int = 10
     time_budget: float = 0.2
+    cpu_clock: bool = False
     near: float = 1e-3
     joint_passes: int = 0
 
@@ -128,7 +136,7 @@ class ColdStartOptions:
             raise ValueError(f"ColdStartOptions.joint_passes must be an integer >= 0, found {self.joint_passes!r}")
         if self.anchor_pool < 3:
             raise ValueError(f"ColdStartOptions.anchor_pool must be >= 3, found {self.anchor_pool!r}")
-        for name in ("min_match_fraction", "refine_trigger", "min_explained", "min_coverage"):
+        for name in ("min_match_fraction", "refine_trigger", "refine_keep", "min_explained", "min_coverage"):
             val = getattr(self, name)
             if not (0.0 <= val <= 1.0):
                 raise ValueError(f"ColdStartOptions.{name} must be in [0, 1], found {val!r}")
@@ -175,7 +183,9 @@ class ColdStartResult:
     detected_explained : float
         Fraction of the events on detected 2D segments within ``verify_px`` of a projected segment.
     detail : dict
-        Per-stage timings (s) and the detected segments (``"segments"``, (D, 2, 2) undistorted px).
+        ``"timing"``: per-stage wall times (s) ``detect``, ``search``, ``verify`` and the CPU time of
+        search and verification ``search_verify_cpu``; ``"segments"``: the detected segments (D, 2, 2),
+        undistorted px.
     """
 
     found: bool
@@ -280,7 +290,7 @@ def _detect(u: Array, v: Array, origin: tuple[float, float], shape: tuple[int, i
     par = np.empty(E)
     nd = _kern().extract_segments(u, v, s, float(opt.band_px), 10.0, float(opt.max_gap_px), int(opt.min_support),
                                   float(opt.min_length_px), label, ends, lines, sup, sig, buf, par)
-    o = np.argsort(-sup[:nd], kind="stable")
+    o = np.argsort(-np.linalg.norm(ends[:nd, 1] - ends[:nd, 0], axis=1), kind="stable")  # longest first
     remap = np.full(nd + 1, -1, np.int64)
     remap[o] = np.arange(nd)
     label = remap[label]  # -1 stays -1 (index nd... never used) : labels follow the sorted order
@@ -288,9 +298,9 @@ def _detect(u: Array, v: Array, origin: tuple[float, float], shape: tuple[int, i
 
 
 def _anchor_triples(nrm: Array, ends: Array, sup: Array, opt: ColdStartOptions) -> list[tuple[int, int, int]]:
-    """Triples of the best-supported detections (ranks) whose image lines are neither nearly parallel
-    (>= 15 deg apart) nor nearly concurrent (smallest singular value of their unit normals, in
-    normalised coordinates, >= 0.02), by worst rank and rank sum traded against that conditioning."""
+    """Triples of the first detections (ranks) whose image lines are neither nearly parallel
+    (>= 6 deg apart) nor nearly concurrent (smallest singular value of their unit normals, in
+    normalised coordinates, >= 0.01), by worst rank and rank sum traded against both conditionings."""
     pool = range(min(int(opt.anchor_pool), len(sup)))
     dirs = ends[:, 1] - ends[:, 0]
     dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -298,9 +308,10 @@ def _anchor_triples(nrm: Array, ends: Array, sup: Array, opt: ColdStartOptions) 
     for tri in combinations(pool, 3):
         sv = float(np.linalg.svd(nrm[list(tri)], compute_uv=False)[-1])
         dd = np.abs(dirs[list(tri)] @ dirs[list(tri)].T)
-        if sv < 0.02 or np.max(dd[np.triu_indices(3, 1)]) > np.cos(np.radians(15.0)):
+        min_sin = float(np.sqrt(max(0.0, 1.0 - np.max(dd[np.triu_indices(3, 1)]) ** 2)))
+        if sv < 0.01 or min_sin < np.sin(np.radians(6.0)):
             continue
-        scored.append((max(tri) + 0.1 * sum(tri) - 30.0 * sv, tri))
+        scored.append((max(tri) + 0.1 * sum(tri) - 30.0 * sv - 5.0 * min_sin, tri))
     return [tri for _, tri in sorted(scored)[: int(opt.max_anchor_triples)]]
 
 
@@ -386,7 +397,8 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     timing["detect"] = time.perf_counter() - t_det
     D = len(sup)
     base["detections"] = D
-    clock = time.perf_counter()  # the time budget is the search's (detection: ~10-30 ms more)
+    now = time.process_time if opt.cpu_clock else time.perf_counter
+    clock = now()  # the time budget is the search's (detection: ~10-30 ms more)
     base["detail"] = {"segments": ends, "timing": timing}
     if D < 3:
         return _fail(f"{D} 2D segment(s) detected in the window, fewer than 3", t0, start, **base)
@@ -423,12 +435,13 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     best = np.zeros(4)  # statistics of the best hypothesis verified (explained, of the detected, lines, coverage)
     cands: list[Array] = []
     cand_poses: list[Pose] = []
-    t_search = time.perf_counter()
+    t_search, c_search = time.perf_counter(), time.process_time()
     deadline = clock + opt.time_budget
     timing["verify"] = 0.0
 
     def finish(found: bool, pose: Pose | None, vel: Velocity | None, st: Array, why: str) -> ColdStartResult:
         timing["search"] = time.perf_counter() - t_search - timing["verify"]
+        timing["search_verify_cpu"] = time.process_time() - c_search
         if return_candidates:
             base["detail"].update(candidates=np.array(cands).reshape(-1, 6), candidate_poses=cand_poses)
         return ColdStartResult(found, pose, vel, why, t0, float(st[0]), int(st[2]), float(st[3]), D, n_hyp, n_tri,
@@ -448,7 +461,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         Cn = _frame_to(nrm[a[0]], 2)
         Ninv = np.linalg.inv(nrm[a])
         q = 0
-        while q < len(triples) and time.perf_counter() <= deadline:
+        while q < len(triples) and now() <= deadline:
             stop = min(len(triples), q + 4096)  # chunks: the deadline is checked between them
             q_next, kept, tried = K.search_triples(triples[:stop], q, Wl, Dn, P, Q, Cn, nrm, Ninv, a, ends, sup, Kp,
                                                    float(opt.near), float(opt.ext_tol_px), float(opt.match_px),
@@ -465,7 +478,8 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
             n_ver += 1
             note(st, hyp, int(out_m[0]))
             if st[1] >= opt.refine_trigger:
-                ref = _refine(ev, camera, line_map, hyp, t0, opt, scale)
+                ref = _refine(ev, camera, line_map, hyp, t0, opt, scale,
+                              lambda p: _verify(K, su, sv, s_det, p.R[None], p.t[None], P, Q, Kp, origin, occ, opt)[0, 1])
                 if ref is not None:
                     pose, vel = ref
                     st2 = _verify(K, su, sv, s_det, pose.R[None], pose.t[None], P, Q, Kp, origin, occ, opt)[0]
@@ -474,9 +488,9 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
                         timing["verify"] += time.perf_counter() - tv
                         return finish(True, pose, vel, st2, "")
             timing["verify"] += time.perf_counter() - tv
-        if time.perf_counter() > deadline:
+        if now() > deadline:
             break
-    over = time.perf_counter() > deadline
+    over = now() > deadline
     return finish(False, None, None, best, (
         f"no hypothesis passed the verification ({'time budget of ' + str(opt.time_budget) + ' s spent' if over else 'all triples tried'}; "
         f"{n_tri} line triples over {len(anchors)} anchor triple(s), {n_ver} verified on raw events, best: "
@@ -522,10 +536,11 @@ def _accepted(st: Array, opt: ColdStartOptions) -> bool:
 
 
 def _refine(ev: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose, t0: float,
-            opt: ColdStartOptions, scale: float) -> tuple[Pose, Velocity | None] | None:
+            opt: ColdStartOptions, scale: float, check: Any) -> tuple[Pose, Velocity | None] | None:
     """Refine ``pose`` on the events associated at it: the pose alone (one plane per segment, LM)
-    until it moves less than 0.02 deg and 1e-3 ``scale`` (None if it does not converge or loses the
-    lines), then optionally pose and velocity together on every event at its own time."""
+    until it moves less than 0.02 deg and 1e-3 ``scale`` (None if it does not converge, loses the lines
+    or, after two passes, ``check(pose)`` (the fraction of detected events explained) is below
+    ``opt.refine_keep``), then optionally pose and velocity together on every event at its own time."""
     from ..solvers import refine_pose, refine_pose_velocity
     from ._associate import associate
     from ._planes import build_observations
@@ -537,6 +552,8 @@ def _refine(ev: EventArray, camera: PinholeCamera, line_map: LineMap, pose: Pose
         if not rep.ok or obs.n_slices < 3:
             return None
         new = refine_pose(line_map.lines, obs, pose_k)
+        if i == 1 and check(new) < opt.refine_keep:  # two passes did not bring it near the events: wrong
+            return None
         step_deg = float(np.degrees(np.linalg.norm(so3_log(new.R @ pose_k.R.T))))
         step_t = float(np.linalg.norm(new.R.T @ new.t - pose_k.R.T @ pose_k.t))
         pose_k = new

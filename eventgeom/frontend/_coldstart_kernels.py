@@ -267,7 +267,7 @@ def _bracket_root(coef, lo, hi, flo):  # pragma: no cover - compiled
     al = 0.5 * (lo + hi)
     for _ in range(40):
         f, df = _trig_eval(coef, np.cos(al), np.sin(al))
-        if f == 0.0:
+        if abs(f) < 1e-15 or hi - lo < 1e-13:
             break
         if (f > 0.0) == (flo > 0.0):
             lo, flo = al, f
@@ -299,10 +299,12 @@ def _trig_roots(coef, grid_cs, fg, dfg, roots):  # pragma: no cover - compiled
             if nr < roots.shape[0]:
                 roots[nr] = _bracket_root(coef, lo, hi, fg[g])
                 nr += 1
-        elif (dfg[g] > 0.0) != (dfg[g2] > 0.0) and ((dfg[g] > 0.0) != (fg[g] > 0.0)):
-            # |f| decreases then increases inside: bisect f' for the extremum, two roots if f changes sign there
+        elif ((dfg[g] > 0.0) != (dfg[g2] > 0.0) and (dfg[g] > 0.0) != (fg[g] > 0.0)
+              and abs(fg[g]) < abs(dfg[g]) * step and abs(fg[g2]) < abs(dfg[g2]) * step):
+            # |f| falls then rises inside, steeply enough to reach 0: bisect f' for the extremum, and
+            # two roots if f changes sign there
             a, b, da = lo, hi, dfg[g]
-            for _ in range(30):
+            for _ in range(14):
                 c = 0.5 * (a + b)
                 fc, dc = _trig_eval(coef, np.cos(c), np.sin(c))
                 if (dc > 0.0) == (da > 0.0):
@@ -354,6 +356,8 @@ def search_triples(triples, start, Wl, Dn, P, Q, Cn, nrm, Ninv, anchors, ends, s
     proj = np.empty((L, 4))
     seen = np.zeros(L, np.bool_)
     p4 = np.empty(4)
+    c9 = np.cos(2.0 * np.pi * np.arange(N_HARM) / N_HARM)
+    s9 = np.sin(2.0 * np.pi * np.arange(N_HARM) / N_HARM)
     i0, i1, i2 = anchors[0], anchors[1], anchors[2]
     for k in range(3):
         n2[k] = Cn[k, 0] * nrm[i1, 0] + Cn[k, 1] * nrm[i1, 1] + Cn[k, 2] * nrm[i1, 2]
@@ -373,8 +377,7 @@ def search_triples(triples, start, Wl, Dn, P, Q, Cn, nrm, Ninv, anchors, ends, s
         _bilinear(n3, d3, A3)
         scale = 0.0
         for j in range(N_HARM):
-            a = 2.0 * np.pi * j / N_HARM
-            _w_of(A2, A3, np.cos(a), np.sin(a), w)
+            _w_of(A2, A3, c9[j], s9[j], w)
             fs[j] = w[0] * w[0] + w[1] * w[1] - w[2] * w[2]
             scale = max(scale, abs(fs[j]))
         if scale < 1e-12:
@@ -449,6 +452,8 @@ def search_triples(triples, start, Wl, Dn, P, Q, Cn, nrm, Ninv, anchors, ends, s
             nm = 0
             ssum = 0.0
             for dq in range(D):
+                if nm + D - dq < min_keep:  # cannot reach min_keep any more
+                    break
                 for lq in range(L):
                     if seen[lq] and _match(proj[lq], ends[dq], dist_tol, cos_tol, ext_tol):
                         nm += 1
