@@ -4,7 +4,7 @@ Times are absolute seconds; ``tau = t - t0`` with ``t0`` a keyword (default ``ob
 of the given pose. Residual of event ``e`` at ``tau``: its distance to the line's image at ``tau``,
 ``r_e = h . l / |l_xy|`` with ``l = Q m_c0 + tau v x (Q a0)``, ``Q = exp([omega]x tau)``,
 ``a0 = R0 d``, ``m_c0 = R0 m + [t0]x R0 d`` (exact constant-velocity model, no linearisation).
-Minimised with :func:`scipy.optimize.least_squares` (Levenberg-Marquardt) and the analytic
+Minimised by a compiled Levenberg-Marquardt (:func:`eventgeom.solvers._kernels.velocity_lm`) with the analytic
 Jacobian ``dl/domega = -([Q m_c0]x + tau [v]x [Q a0]x) J_l(omega tau) tau``,
 ``dl/dv = -tau [Q a0]x``, both from one compiled call per evaluation
 (:func:`eventgeom.solvers._kernels.velocity_residuals_jacobian`); initialised from
@@ -20,7 +20,6 @@ from __future__ import annotations
 from typing import Any, Literal, overload
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..errors import DegenerateError
 from ..geometry import Pose, Velocity
@@ -28,6 +27,9 @@ from ..lines import Lines3D
 from ..observations import Observations
 from ._common import SolveInfo, _kernels  # compiled, imported on first use
 from ._vel_lin import check_velocity_problem, vel_lin, velocity_verdict
+
+#: Relative step / cost-decrease tolerance of the refinement.
+LM_TOL = 1e-12
 
 __all__ = ["vel_opt"]
 
@@ -101,39 +103,22 @@ def vel_opt(lines: Lines3D, obs: Observations, pose: Pose, init: Velocity | None
 
     tau = obs.event_time - t0  # absolute times minus t0, once, in float64, before any product
     args = (np.ascontiguousarray(a0), np.ascontiguousarray(m0), obs.event_slice, obs.event_bearing, tau)
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-
-    def state(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = x.tobytes()
-        if key not in cache:  # fun and jac are evaluated at the same x: one compiled call for both
-            cache.clear()
-            cache[key] = _kernels.velocity_residuals_jacobian(*args, np.ascontiguousarray(x, dtype=float),
-                                                              geometric)
-        return cache[key]
-
-    def fun(x: np.ndarray) -> np.ndarray:
-        return state(x)[0]
-
-    def jac(x: np.ndarray) -> np.ndarray:
-        return state(x)[1]
-
-    x0 = np.concatenate([init.omega, init.v])
-    r0 = fun(x0)
-    sol = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev,
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    x = sol.x if np.all(np.isfinite(sol.x)) and 2 * sol.cost <= r0 @ r0 else x0
+    x0 = np.ascontiguousarray(np.concatenate([init.omega, init.v]), dtype=float)
+    x, cost, cost0, nfev, converged = _kernels.velocity_lm(*args, x0, geometric, int(max_nfev), LM_TOL)
+    if not (np.all(np.isfinite(x)) and cost <= cost0):
+        x = x0
     out = [Velocity(x[:3], x[3:])]
     if return_info:
-        _, sv, Vt = np.linalg.svd(sol.jac, full_matrices=False)
+        r, J = _kernels.velocity_residuals_jacobian(*args, x, geometric)
+        _, sv, Vt = np.linalg.svd(_kernels.qr_r(J))  # J's singular values, from its 6 x 6 triangular factor
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
         if not np.isfinite(cond):
             raise DegenerateError("vel_opt: singular Jacobian")
-        r = sol.fun
         dof = max(r.shape[0] - 6, 1)
         std = np.sqrt((r @ r) / dof * np.sum((Vt / sv[:, None]) ** 2, axis=0))  # sqrt diag(s^2 (J'J)^-1)
-        detail = {"nfev": sol.nfev, "status": sol.status, **_uncertainty(x, std)}
+        detail = {"nfev": int(nfev), "converged": bool(converged), **_uncertainty(x, std)}
         ok, reasons = velocity_verdict(detail["rel_std"])
-        return out, SolveInfo(np.array([2 * sol.cost]), cond, 1, detail, reliable=ok, reasons=reasons)
+        return out, SolveInfo(np.array([float(r @ r)]), cond, 1, detail, reliable=ok, reasons=reasons)
     return out
 
 

@@ -1,6 +1,7 @@
 """Small dense linear algebra for the compiled kernels: :func:`jit`, 3x3 products, Jacobi ``eigh3`` /
 ``svals3``, Gaussian elimination :func:`lu_solve`, inverse iteration :func:`null_vector`, LAPACK's dgeev
-(:func:`eig_real`). Timings and rationale: ``notes/kernels.md``.
+(:func:`eig_real`), the Levenberg-Marquardt step shared by the refinements (:func:`lm_start`,
+:func:`lm_solve`, :func:`lm_update`). Timings and rationale: ``notes/kernels.md``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ import numpy as np
 from numba import njit, types
 from numba.extending import get_cython_function_address
 
-__all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3"]
+__all__ = ["jit", "mm3", "mv3", "eig_real", "eig_work_size", "lu_solve", "null_vector", "eigh3", "svals3",
+           "qr_r", "normal_equations", "lm_start", "lm_solve", "lm_update"]
 
 
 def jit(fn: Callable) -> Callable:
@@ -284,3 +286,114 @@ def eigh3(A):  # pragma: no cover - compiled
     w = np.array([a[0, 0], a[1, 1], a[2, 2]]) * scale
     order = np.argsort(w)
     return w[order], V[:, order].copy()
+
+
+@jit
+def qr_r(J):  # pragma: no cover - compiled
+    """The triangular factor ``R`` (n, n) of a tall ``J = Q R`` (m, n) by Householder reflections: ``J`` and
+    ``R`` have the same singular values and right singular vectors (to rounding, unlike ``J'J``)."""
+    m, n = J.shape
+    A = J.copy()
+    for k in range(n):
+        nrm = 0.0
+        for i in range(k, m):
+            nrm += A[i, k] * A[i, k]
+        nrm = np.sqrt(nrm)
+        if nrm == 0.0:
+            continue
+        alpha = -nrm if A[k, k] >= 0 else nrm
+        v0 = A[k, k] - alpha
+        vv = v0 * v0 + (nrm * nrm - A[k, k] * A[k, k])  # |v|^2 with v = (A[k,k] - alpha, A[k+1:, k])
+        A[k, k] = alpha
+        if vv == 0.0:
+            continue
+        for j in range(k + 1, n):
+            dot = v0 * A[k, j]
+            for i in range(k + 1, m):
+                dot += A[i, k] * A[i, j]
+            f = 2.0 * dot / vv
+            A[k, j] -= f * v0
+            for i in range(k + 1, m):
+                A[i, j] -= f * A[i, k]
+    R = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            R[i, j] = A[i, j]
+    return R
+
+
+# ------------------------------------------------------------------ Levenberg-Marquardt, shared by the refinements
+@jit
+def normal_equations(J, r):  # pragma: no cover - compiled
+    """``(J'J, J'r)`` of a tall ``J`` (m, n) by one pass over its rows (no transposed copy)."""
+    m, n = J.shape
+    A = np.zeros((n, n))
+    g = np.zeros(n)
+    for e in range(m):
+        for i in range(n):
+            ji = J[e, i]
+            g[i] += ji * r[e]
+            for j in range(i, n):
+                A[i, j] += ji * J[e, j]
+    for i in range(n):
+        for j in range(i):
+            A[i, j] = A[j, i]
+    return A, g
+
+
+@jit
+def lm_start(J, r):  # pragma: no cover - compiled
+    """Levenberg-Marquardt state at the start: ``(A = J'J, g = J'r, ctl = [cost, lambda, nu], scale)``;
+    ``scale`` is Marquardt's (the running maximum of ``diag(A)``), ``lambda`` starts at 1e-3."""
+    A, g = normal_equations(J, r)
+    n = A.shape[0]
+    big = 0.0
+    for i in range(n):
+        big = max(big, A[i, i])
+    scale = np.empty(n)
+    for i in range(n):
+        scale[i] = max(A[i, i], 1e-15 * big, 1e-300)
+    return A, g, np.array([r @ r, 1e-3, 2.0]), scale
+
+
+@jit
+def lm_solve(state, x):  # pragma: no cover - compiled
+    """The damped step ``(A + lambda diag(scale)) dx = -g``: ``(dx, predicted decrease, ok)``."""
+    A, g, ctl, scale = state
+    n = A.shape[0]
+    M = A.copy()
+    rhs = np.empty((n, 1))
+    for i in range(n):
+        M[i, i] += ctl[1] * scale[i]
+        rhs[i, 0] = -g[i]
+    sol, ok = lu_solve(M, rhs)
+    dx = sol[:, 0].copy()
+    pred = 0.0
+    for i in range(n):
+        pred += dx[i] * (ctl[1] * scale[i] * dx[i] - g[i])
+    return dx, pred, ok and np.all(np.isfinite(dx))
+
+
+@jit
+def lm_update(state, x, dx, pred, rn, Jn, tol):  # pragma: no cover - compiled
+    """Accept ``x + dx`` (residuals ``rn``, Jacobian ``Jn`` there) if it lowers the cost, update the damping
+    (Nielsen) and the state in place; returns ``(x, done)``, done when the step or the relative decrease
+    is below ``tol``."""
+    A, g, ctl, scale = state
+    cn = rn @ rn
+    small = np.sqrt(dx @ dx) <= tol * (np.sqrt(x @ x) + tol)
+    if np.isfinite(cn) and cn < ctl[0]:
+        rho = (ctl[0] - cn) / max(pred, 1e-300)
+        done = small or ctl[0] - cn <= tol * ctl[0]
+        ctl[0] = cn
+        An, gn = normal_equations(Jn, rn)
+        A[:, :] = An
+        g[:] = gn
+        for i in range(A.shape[0]):
+            scale[i] = max(scale[i], A[i, i])
+        ctl[1] *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+        ctl[2] = 2.0
+        return x + dx, done
+    ctl[1] *= ctl[2]
+    ctl[2] *= 2.0
+    return x, small

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .linalg import eigh3, jit, lu_solve, mm3, mv3
+from .linalg import eigh3, jit, lm_solve, lm_start, lm_update, mm3, mv3
 
 __all__ = ["OK", "CONCURRENT", "RANK_DEFICIENT", "pose_scores", "translations", "conditioning_frame",
            "slice_spread", "plane_fit", "direction_planes", "abs_lin_solve", "pose_residuals_jacobian", "pose_lm"]
@@ -393,63 +393,26 @@ def pose_residuals_jacobian(D, Mo, sl, n, es, h, R0, x, w):  # pragma: no cover 
     return r, J, R
 
 
+
 @jit
 def pose_lm(D, Mo, sl, n, es, h, R0, t0, w, max_iter, tol):  # pragma: no cover - compiled
-    """Levenberg-Marquardt on the pose cost from ``(R0, t0)`` in ``x = (phi, t)``, ``R = exp([phi]x) R0``.
-
-    Marquardt's scaling (``diag(J'J)``) and Nielsen's damping update; stops when the step or the
-    relative decrease of the cost is below ``tol`` or after ``max_iter`` evaluations. Returns
-    ``(x (6,), cost, cost0, evaluations)``; ``x`` never has a higher cost than the start."""
+    """Levenberg-Marquardt (:func:`~.linalg.lm_solve`, :func:`~.linalg.lm_update`) on the pose cost from
+    ``(R0, t0)`` in ``x = (phi, t)``, ``R = exp([phi]x) R0``; stops when the step or the relative decrease
+    of the cost is below ``tol`` or after ``max_iter`` evaluations. Returns ``(x (6,), cost, cost0,
+    evaluations)``; ``x`` never has a higher cost than the start."""
     x = np.zeros(6)
     x[3:] = t0
     r, J, _ = pose_residuals_jacobian(D, Mo, sl, n, es, h, R0, x, w)
-    cost = r @ r
-    cost0 = cost
-    if not np.isfinite(cost):
-        return x, cost, cost0, 1
-    A = J.T @ J
-    g = J.T @ r
-    scale = np.empty(6)
-    for i in range(6):
-        scale[i] = A[i, i]
-    big = max(scale.max(), 1e-300)
-    lam = 1e-3
-    nu = 2.0
+    cost0 = r @ r
+    state = lm_start(J, r)
     nfev = 1
-    M = np.empty((6, 6))
-    rhs = np.empty((6, 1))
-    while nfev < max_iter:
-        for i in range(6):
-            scale[i] = max(scale[i], A[i, i], 1e-15 * big)
-        for i in range(6):
-            for j in range(6):
-                M[i, j] = A[i, j]
-            M[i, i] += lam * scale[i]
-            rhs[i, 0] = -g[i]
-        sol, ok = lu_solve(M, rhs)
-        dx = sol[:, 0].copy()
-        if not ok or not np.all(np.isfinite(dx)):
+    while np.isfinite(state[2][0]) and nfev < max_iter:
+        dx, pred, ok = lm_solve(state, x)
+        if not ok:
             break
-        xn = x + dx
-        rn, Jn, _ = pose_residuals_jacobian(D, Mo, sl, n, es, h, R0, xn, w)
+        rn, Jn, _ = pose_residuals_jacobian(D, Mo, sl, n, es, h, R0, x + dx, w)
         nfev += 1
-        cn = rn @ rn
-        pred = 0.0
-        for i in range(6):
-            pred += dx[i] * (lam * scale[i] * dx[i] - g[i])
-        if np.isfinite(cn) and cn < cost:
-            rho = (cost - cn) / max(pred, 1e-300)
-            dec = cost - cn
-            x, r, J, prev, cost = xn, rn, Jn, cost, cn
-            A = J.T @ J
-            g = J.T @ r
-            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu = 2.0
-            if dec <= tol * prev or np.sqrt(dx @ dx) <= tol * (np.sqrt(x @ x) + tol):
-                break
-        else:
-            if np.sqrt(dx @ dx) <= tol * (np.sqrt(x @ x) + tol):
-                break
-            lam *= nu
-            nu *= 2.0
-    return x, cost, cost0, nfev
+        x, done = lm_update(state, x, dx, pred, rn, Jn, tol)
+        if done:
+            break
+    return x, state[2][0], cost0, nfev

@@ -1,13 +1,13 @@
-"""Compiled velocity kernel: residuals and Jacobian of ``vel_opt`` (every event at its own time)."""
+"""Compiled velocity kernels: residuals and Jacobian of ``vel_opt`` (every event at its own time), its LM."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .linalg import jit
+from .linalg import jit, lm_solve, lm_start, lm_update
 from .pose import _so3_coeffs
 
-__all__ = ["velocity_residuals_jacobian"]
+__all__ = ["velocity_residuals_jacobian", "velocity_lm"]
 
 
 
@@ -71,3 +71,26 @@ def velocity_residuals_jacobian(a0, m0, es, h, tau, x, geometric):  # pragma: no
         J[e, 4] = -te * ga1
         J[e, 5] = -te * ga2
     return r, J
+
+
+@jit
+def velocity_lm(a0, m0, es, h, tau, x0, geometric, max_iter, tol):  # pragma: no cover - compiled
+    """Levenberg-Marquardt on :func:`velocity_residuals_jacobian` from ``x0 = (omega, v)``; stops when the
+    step or the relative decrease of the cost is below ``tol`` or after ``max_iter`` evaluations.
+    Returns ``(x (6,), cost, cost0, evaluations, converged)``; ``x`` never has a higher cost than ``x0``."""
+    x = x0.copy()
+    r, J = velocity_residuals_jacobian(a0, m0, es, h, tau, x, geometric)
+    cost0 = r @ r
+    state = lm_start(J, r)
+    nfev = 1
+    done = False
+    while np.isfinite(state[2][0]) and nfev < max_iter:
+        dx, pred, ok = lm_solve(state, x)
+        if not ok:
+            break
+        rn, Jn = velocity_residuals_jacobian(a0, m0, es, h, tau, x + dx, geometric)
+        nfev += 1
+        x, done = lm_update(state, x, dx, pred, rn, Jn, tol)
+        if done:
+            break
+    return x, state[2][0], cost0, nfev, done
