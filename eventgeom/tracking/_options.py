@@ -99,7 +99,7 @@ class TrackOptions:
     cold_start_every: float = 0.0
     prior: str = "velocity"
     sigma_px: float = 1.0
-    max_steps: int = 6
+    max_steps: int = 4
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -13,17 +13,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import DegenerateError
-from ..geometry import Pose, Velocity, so3_exp, so3_log
+from ..geometry import Pose, Velocity, so3_exp
 from ..lines import Lines3D
 from ..observations import Observations
 from ..solvers import SolveInfo
 from ..solvers._common import MIN_FRONT
-from ..solvers._joint import _front_fraction, _inv_psd, _jk
+from ..solvers._joint import _inv_psd, _jk
 from ..solvers._vel_lin import velocity_verdict
-from ..solvers._verdict import ROTATION_BOUND_DEG, TRANSLATION_BOUND_REL, event_depth
+from ..solvers._verdict import ROTATION_BOUND_DEG, TRANSLATION_BOUND_REL
 from . import _kernels
 
-__all__ = ["refine", "residuals"]
+__all__ = ["refine", "residuals", "log_rotation"]
 
 Array = NDArray[np.float64]
 
@@ -57,8 +57,7 @@ def _info(lines: Lines3D, obs: Observations, pose: Pose, vel: Velocity, t0: floa
         std = np.sqrt(np.maximum(np.diag(cov), 0.0))
         rel = max(float(np.linalg.norm(std[6:9]) / max(np.linalg.norm(vel.omega), 1e-300)),
                   float(np.linalg.norm(std[9:12]) / max(np.linalg.norm(vel.v), 1e-300)))
-    front = _front_fraction(lines, obs, pose, vel, t0, np.zeros(obs.n_slices))
-    depth = event_depth(lines, obs, pose)
+    front, depth = _stats(lines, obs, pose, vel, t0)
     if not front >= MIN_FRONT:
         reasons.append(f"cheirality: {100 * (1 - front):.0f} % of the events are behind the camera")
     if inv is not None:
@@ -73,13 +72,47 @@ def _info(lines: Lines3D, obs: Observations, pose: Pose, vel: Velocity, t0: floa
     return SolveInfo(np.zeros(1), float("nan"), 1, detail, not reasons, tuple(reasons))
 
 
+def log_rotation(R: Array) -> Array:
+    """Rotation vector(s) of ``R`` (..., 3, 3) away from 180 deg (atan2 of the skew part and the trace): a
+    fast :func:`~eventgeom.geometry.so3_log` for the small relative rotations of one tracking step."""
+    w = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    s = np.linalg.norm(w, axis=-1)
+    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    th = np.arctan2(s, c)
+    k = np.where(s > 1e-12, th / np.maximum(s, 1e-300), 1.0 + s * s / 6.0)
+    return w * k[..., None]
+
+
+def _stats(lines: Lines3D, obs: Observations, pose: Pose, vel: Velocity, t0: float,
+           max_events: int = 2000) -> tuple[float, float]:
+    """Fraction of events in front of the camera (at their slices' times) and the median event depth,
+    on at most ``max_events`` evenly spaced events (as ``_front_fraction`` and ``event_depth``)."""
+    E = obs.n_events
+    idx = np.arange(0, E, max(1, E // max_events))
+    es, h = obs.event_slice[idx], obs.event_bearing[idx]
+    Rs, ts = pose.at_times(obs.slice_time, vel, t0)
+    a = np.einsum("sij,sj->si", Rs, lines.d[obs.slice_line])
+    l = np.einsum("sij,sj->si", Rs, lines.m[obs.slice_line]) + np.cross(ts, a)
+    ha = np.cross(h, a[es])
+    front = float(np.mean(np.einsum("ei,ei->e", l[es], ha) > 0)) if idx.size else float("nan")
+    a0 = (lines.d[obs.slice_line] @ pose.R.T)[es]
+    l0 = (lines.m[obs.slice_line] @ pose.R.T)[es] + np.cross(pose.t, a0)
+    hxa = np.cross(h, a0)
+    lam = np.einsum("ei,ei->e", l0, hxa) / np.maximum(np.einsum("ei,ei->e", hxa, hxa), 1e-300)
+    depth = float(np.median(np.abs(lam) * np.linalg.norm(h, axis=1))) if idx.size else float("nan")
+    return front, depth
+
+
 def _prior_terms(R0: Array, x: Array, prior: tuple[Pose, Velocity, Array] | None) -> tuple[Array, Array, float]:
     """Information ``P^-1`` (12, 12), gradient ``P^-1 e`` and cost ``e' P^-1 e`` of the prior at ``(R0, x)``."""
     if prior is None:
         return np.zeros((12, 12)), np.zeros(12), 0.0
     pose_p, vel_p, info = prior
-    e = np.concatenate([so3_log(so3_exp(x[:3]) @ R0 @ pose_p.R.T), x[3:6] - pose_p.t, x[6:9] - vel_p.omega,
-                        x[9:12] - vel_p.v])
+    e = np.zeros(12)
+    if info[0, 0] != 0.0:  # a prior on the pose too (else only on the velocity)
+        e[:3] = log_rotation(so3_exp(x[:3]) @ R0 @ pose_p.R.T)
+        e[3:6] = x[3:6] - pose_p.t
+    e[6:9], e[9:12] = x[6:9] - vel_p.omega, x[9:12] - vel_p.v
     ie = info @ e
     return info, ie, float(e @ ie)
 

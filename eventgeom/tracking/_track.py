@@ -28,7 +28,7 @@ from ..lines import Lines3D
 from ..observations import Observations
 from ..robust import estimate_pose
 from ._options import TrackOptions
-from ._refine import refine, residuals
+from ._refine import log_rotation, refine, residuals
 from ._result import STATUS_COASTING, STATUS_LOST, STATUS_REINITIALISED, STATUS_TRACKED, Track
 
 __all__ = ["track", "predict", "COLD_START_UNAVAILABLE"]
@@ -64,7 +64,7 @@ def predict(pose: Pose, velocity: Velocity, covariance: Array, dt: float, angula
     t1 = np.einsum("nij,nj->ni", Q, t) + v * dt
     Rp, tp = R1[0], t1[0]
     F = np.eye(12)
-    F[:3, :] = so3_log(R1[1:] @ Rp.T).T / eps
+    F[:3, :] = log_rotation(R1[1:] @ Rp.T).T / eps
     F[3:6, :] = (t1[1:] - tp).T / eps
     qa, ql = angular_accel, linear_accel
     Jc = np.eye(12)  # the pose noise is a rotation about the camera centre: t correlated with delta
