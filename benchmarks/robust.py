@@ -2,14 +2,17 @@
 
 Trials follow the reference protocol's first window (``reference_scene(rng, n_lines=20, n_samples=20,
 n_events=15, max_time=0.1, pixel_noise=1.0, time_noise=1e-3).obs.window(0)``: 20 slices, 300 events);
-a fraction of the slices is given a random other line. On the same trials:
+exactly ``round(fraction x 20)`` slices, chosen at random, are given a random other line (drawn from a
+generator of their own, so every method sees the same trials whatever it draws). On the same trials:
 :func:`eventgeom.robust.estimate_pose` (defaults) and PoseLib's ``estimate_absolute_pose_pnpl`` tuned
 (4 px, 100 iterations; :func:`eventgeom.experiments.baselines.poselib_pnpl`), and ours with PoseLib's
 sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``); beside them the oracle that knows
 the right slices (``abs_pol(refine=True)`` on them). Success: <= 1 deg and
-<= 2 % translation; a result not found counts as a failure. Time: median wall and process-CPU time
-per call (CPU time is less sensitive to other processes preempting this one). Also the median cost per
-sample of the batched minimal solver (``abs_pol_minimal_batch``, 32 samples per call).
+<= 2 % translation; a result not found counts as a failure; in brackets the 95 % Wilson interval.
+Time: median wall and process-CPU time per call (CPU time is less sensitive to other processes
+preempting this one), ours and PoseLib's in the same run, and their ratio. Also the median cost per
+sample of the minimal solvers: the full ``abs_pol_minimal_batch`` and the rotations alone
+(``abs_pol_minimal_rotations``, what the robust search runs), 32 samples per call.
 
 Usage::
 
@@ -33,6 +36,7 @@ from eventgeom.metrics import rotation_error_deg, translation_error_pct  # noqa:
 from eventgeom.robust import PoseEstimator, RansacOptions, estimate_pose  # noqa: E402
 from eventgeom.simulate import reference_scene  # noqa: E402
 from eventgeom.solvers import abs_pol, abs_pol_minimal_batch  # noqa: E402
+from eventgeom.solvers._abs_pol_batch import abs_pol_minimal_rotations  # noqa: E402
 
 BUDGET_100 = RansacOptions(max_iterations=100)
 
@@ -54,14 +58,23 @@ def timed(fn, *args, **kw):
     return out, time.perf_counter() - w, time.process_time() - c
 
 
-def solver_cost(rng: np.random.Generator, repeat: int = 30) -> tuple[float, float]:
-    """Median wall and CPU microseconds per sample of ``abs_pol_minimal_batch`` (32 samples a call)."""
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial rate ``k / n`` (percent)."""
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return 100 * (c - h), 100 * (c + h)
+
+
+def solver_cost(rng: np.random.Generator, fn, repeat: int = 30) -> tuple[float, float]:
+    """Median wall and CPU microseconds per sample of a batched minimal solver (32 samples a call)."""
     sc = reference_scene(rng, n_lines=20, n_samples=2, n_events=15, max_time=0.1, pixel_noise=1.0)
     obs = sc.obs.window(0)
     est = PoseEstimator(sc.lines, obs, 3.0, 800.0)
     s, _ = est.draw_samples(rng, 32)
-    abs_pol_minimal_batch(sc.lines, obs, s)
-    w, c = zip(*(timed(abs_pol_minimal_batch, sc.lines, obs, s)[1:] for _ in range(repeat)))
+    fn(sc.lines, obs, s)
+    w, c = zip(*(timed(fn, sc.lines, obs, s)[1:] for _ in range(repeat)))
     return 1e6 * float(np.median(w)) / len(s), 1e6 * float(np.median(c)) / len(s)
 
 
@@ -77,28 +90,31 @@ def main() -> None:
                               time_noise=1e-3) for _ in range(args.trials)]
     # warm-up (numba kernels load)
     estimate_pose(scenes[0].lines, scenes[0].obs.window(0), focal=800.0)
-    print(f"abs_pol_minimal_batch: {solver_cost(rng)[0]:.1f} us wall / {solver_cost(rng)[1]:.1f} us CPU per sample")
-    head = (f"{'wrong':>5} {'method':>8} {'success %':>9} {'found %':>7} {'>5deg found':>11} {'med deg':>8} "
+    for name, fn in (("abs_pol_minimal_batch", abs_pol_minimal_batch), ("abs_pol_minimal_rotations", abs_pol_minimal_rotations)):
+        w, c = solver_cost(rng, fn)
+        print(f"{name}: {w:.1f} us wall / {c:.1f} us CPU per sample")
+    head = (f"{'wrong':>5} {'method':>8} {'success %':>9} {'95 % CI':>13} {'found %':>7} {'>5deg found':>11} {'med deg':>8} "
             f"{'med t %':>7} {'ms wall':>8} {'ms CPU':>7} {'samples':>7}")
     print(head)
     for frac in args.fractions:
         crng = np.random.default_rng([args.seed, int(round(1000 * frac))])
         rows: dict[str, list[tuple[float, float, float, float, bool, int]]] = {"oracle": [], "robust": [],
                                                                                 "rob-100": [], "poselib": []}
-        for sc in scenes:
+        for i, sc in enumerate(scenes):
             obs, good = corrupt(crng, sc.obs.window(0), len(sc.lines), frac)
+            mrng = np.random.default_rng([args.seed, int(round(1000 * frac)), i])  # the methods' draws
             # the oracle: abs_pol (refined) on the right slices only
             (p, *_), w, c = timed(abs_pol, sc.lines, obs.select(good), refine=True)
             rows["oracle"].append((rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
                                    w, c, True, 0))
-            res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=crng)
+            res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=mrng)
             if res.found:
                 er, et = rotation_error_deg(sc.pose.R, res.model.R), translation_error_pct(sc.pose.t, res.model.t)
             else:
                 er = et = np.inf
             rows["robust"].append((er, et, w, c, res.found, res.iterations))
             # the same with PoseLib's sample budget (at most 100 minimal samples)
-            res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=crng, options=BUDGET_100)
+            res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=mrng, options=BUDGET_100)
             if res.found:
                 er, et = rotation_error_deg(sc.pose.R, res.model.R), translation_error_pct(sc.pose.t, res.model.t)
             else:
@@ -106,7 +122,7 @@ def main() -> None:
             rows["rob-100"].append((er, et, w, c, res.found, res.iterations))
             if have_pl:
                 (poses, info), w, c = timed(poselib_pnpl, sc.lines, obs, sc.camera, max_epipolar_error=4.0,
-                                            ransac={"max_iterations": 100}, seed=int(crng.integers(1 << 30)),
+                                            ransac={"max_iterations": 100}, seed=int(mrng.integers(1 << 30)),
                                             return_info=True)
                 p = poses[0]
                 rows["poselib"].append((rotation_error_deg(sc.pose.R, p.R), translation_error_pct(sc.pose.t, p.t),
@@ -121,12 +137,14 @@ def main() -> None:
             fin = np.isfinite(er)
             med[name] = (np.median(w), np.median(c))
             bad = int(np.sum(found.astype(bool) & (er > 5)))
-            print(f"{frac:>5.0%} {name:>8} {100 * ok.mean():>9.1f} {100 * found.mean():>7.1f} "
+            lo, hi = wilson(int(ok.sum()), len(ok))
+            print(f"{frac:>5.0%} {name:>8} {100 * ok.mean():>9.1f} {f'[{lo:.1f}, {hi:.1f}]':>13} {100 * found.mean():>7.1f} "
                   f"{bad:>11d} {np.median(er[fin]):>8.3f} {np.median(et[fin]):>7.3f} "
                   f"{1e3 * np.median(w):>8.2f} {1e3 * np.median(c):>7.2f} {np.median(it):>7.0f}")
         if "poselib" in med:
-            print(f"{'':>5} {'ratio':>8} robust / poselib time per call: {med['robust'][0] / med['poselib'][0]:.2f} "
-                  f"(wall), {med['robust'][1] / med['poselib'][1]:.2f} (CPU)")
+            for name in ("robust", "rob-100"):
+                print(f"{'':>5} {'ratio':>8} {name} / poselib time per call: {med[name][0] / med['poselib'][0]:.2f} "
+                      f"(wall), {med[name][1] / med['poselib'][1]:.2f} (CPU)")
 
 
 if __name__ == "__main__":

@@ -167,3 +167,147 @@ def test_velocity_30_percent_wrong_near_clean(scenes):
     # omega and ~0.5 % in v here, so the two estimates differ by about that
     assert np.median(ew) < 4.0 and np.max(ew) < 10.0, ew
     assert np.median(ev) < 1.0 and np.max(ev) < 3.0, ev
+
+
+# ---------------------------------------------------------------------------- compiled search pieces
+def _three_slices(rng: np.random.Generator, n: int):
+    """``n`` noise-free three-slice problems: unit directions ``d`` (n, 3, 3), normals ``N`` (n, 3, 3)
+    with ``N_i . (R d_i) = 0``, and the rotations ``R`` (n, 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(n, random_state=int(rng.integers(1 << 30))).as_matrix()
+    d = rng.normal(size=(n, 3, 3))
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    a = np.einsum("bij,bkj->bki", R, d)
+    N = np.cross(a, rng.normal(size=(n, 3, 3)))
+    N /= np.linalg.norm(N, axis=-1, keepdims=True)
+    return d, N, R
+
+
+def test_p3l_rotations_exact_on_noise_free_samples():
+    from eventgeom.solvers._abs_pol_batch import abs_pol_minimal_rotations
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    d, N, Rt = _three_slices(rng, n)
+    lines = Lines3D(d.reshape(-1, 3), np.cross(rng.normal(size=(3 * n, 3)), d.reshape(-1, 3)))
+    obs = Observations(np.arange(3 * n), np.zeros(3 * n), N.reshape(-1, 3), np.zeros(3 * n, int),
+                       np.zeros(0, int), np.zeros((0, 3)), np.zeros(0))
+    R, cnt = abs_pol_minimal_rotations(lines, obs, np.arange(3 * n).reshape(n, 3))
+    assert cnt.max() <= 8 and np.all(cnt % 2 == 0)  # real roots of a real degree-8 polynomial: even
+    err = np.array([np.min(np.linalg.norm(R[b, :cnt[b]] - Rt[b], axis=(1, 2))) if cnt[b] else np.inf
+                    for b in range(n)])
+    # the true rotation is among the roots (a miss: a root pair too close to separate, ~1 in 10^4)
+    assert np.mean(err < 1e-8) >= 0.999, np.sort(err)[-5:]
+    res = [np.abs(np.einsum("ij,kjl,il->ki", N[b], R[b, :cnt[b]], d[b])).max() for b in range(n) if cnt[b]]
+    assert np.percentile(res, 99.5) < 1e-9  # every root solves the three equations
+    orth = np.abs(np.einsum("bkij,bklj->bkil", R, R) - np.eye(3))[np.arange(8)[None] < cnt[:, None]].max()
+    assert orth < 1e-12
+    # three parallel lines: the rotation about their direction is free, no isolated solution
+    dpar = np.repeat(d[:1, :1], 3, axis=1)
+    lines_p = Lines3D(dpar[0], np.cross(rng.normal(size=(3, 3)), dpar[0]))
+    Np = np.cross(dpar[0] @ Rt[0].T, rng.normal(size=(3, 3)))
+    obs_p = Observations(np.arange(3), np.zeros(3), Np / np.linalg.norm(Np, axis=1)[:, None], np.zeros(3, int),
+                         np.zeros(0, int), np.zeros((0, 3)), np.zeros(0))
+    _, cp = abs_pol_minimal_rotations(lines_p, obs_p, np.array([[0, 1, 2]]))
+    assert cp[0] == 0
+
+
+def test_real_poly_roots_against_numpy():
+    from eventgeom.solvers._numba.abs_pol import real_poly_roots
+
+    rng = np.random.default_rng(12)
+    out = np.empty(8)
+    for _ in range(500):
+        k = int(rng.integers(0, 5))  # real roots come 8 - 2 k
+        c = np.polynomial.polynomial.polyfromroots(rng.normal(size=8 - 2 * k) * 2)
+        for _ in range(k):
+            z = rng.normal() + 1j * (0.2 + abs(rng.normal()))
+            c = np.polynomial.polynomial.polymul(c, [abs(z) ** 2, -2 * z.real, 1])
+        c = np.real(c) * rng.uniform(0.1, 10)
+        r = np.sort(np.roots(c[::-1]))
+        real = np.sort(r[np.abs(r.imag) < 1e-9].real)
+        if real.size > 1 and np.min(np.diff(real)) < 1e-3:
+            continue  # nearly double roots: separated only to their conditioning
+        m = real_poly_roots(c, 8, out)
+        assert m == real.size
+        np.testing.assert_allclose(np.sort(out[:m]), real, atol=1e-8 * (1 + np.abs(r).max()))
+
+
+def test_slice_score_is_the_events_pixel_distances(scenes):
+    """A slice's summed squared distances from its scatter equal the per-event sum; masks and score follow."""
+    sc = scenes[4]
+    obs = sc.obs.window(0)
+    est = PoseEstimator(sc.lines, obs, 3.0, F)
+    rng = np.random.default_rng(13)
+    from eventgeom.geometry import so3_exp
+
+    for k in range(5):
+        R = so3_exp(rng.normal(size=3) * 0.01 * k) @ sc.pose.R
+        t = sc.pose.t + rng.normal(size=3) * 0.01 * k
+        r2 = est.event_inliers((R, t))[0]
+        per_slice = np.bincount(obs.event_slice, weights=r2, minlength=obs.n_slices)
+        s, inl = est.score_model((R, t))
+        want_inl = per_slice < 9.0 * est.cnt
+        front = est.event_inliers((R, t))[2]
+        assert np.array_equal(inl, front)
+        # score: inlier slices add their distances, the others 9 px^2 per event
+        np.testing.assert_allclose(s, np.sum(np.where(inl, per_slice, 9.0 * est.cnt)), rtol=1e-9)
+        assert np.all(inl <= want_inl)  # an inlier slice is within the threshold (and in front)
+
+
+def test_verdict_matches_pose_verdict(scenes):
+    """The robust layer's verdict (from its J'J) is the solvers' pose_verdict on the inlier slices."""
+    from eventgeom.solvers._verdict import pose_verdict
+
+    rng = np.random.default_rng(14)
+    n_unreliable = 0
+    for i, sc in enumerate(scenes[:12]):
+        obs, good = corrupt(rng, sc.obs.window(0), 20, 0.5)
+        est = PoseEstimator(sc.lines, obs, 3.0, F)
+        keep = good.copy()
+        if i % 3 == 0:  # few slices: wide bounds, some not reliable
+            keep[np.flatnonzero(good)[4:]] = False
+        R, t = est.refine_model((sc.pose.R, sc.pose.t), keep)
+        mine = est.verdict((R, t), keep)
+        ref = pose_verdict(sc.lines, obs.select(keep), Pose(R, t), 1.0)
+        np.testing.assert_allclose(mine["rotation_bound_deg"], ref.rotation_bound_deg, rtol=1e-6)
+        np.testing.assert_allclose(mine["translation_bound"], ref.translation_bound, rtol=1e-6)
+        np.testing.assert_allclose(mine["covariance"], ref.covariance, rtol=1e-5, atol=1e-14)
+        assert mine["reliable"] == ref.reliable, (mine["reasons"], ref.reasons)
+        n_unreliable += not ref.reliable
+    assert n_unreliable >= 1  # the comparison covers both verdicts
+
+
+def test_local_optimisation_reaches_the_event_distance_optimum(scenes):
+    """The compiled Gauss-Newton ends where scipy's least squares on every event's distance ends."""
+    from scipy.optimize import least_squares
+
+    from eventgeom.geometry import so3_exp
+
+    rng = np.random.default_rng(15)
+    for sc in scenes[:4]:
+        obs = sc.obs.window(0)
+        est = PoseEstimator(sc.lines, obs, 3.0, F)
+        R0 = so3_exp(rng.normal(size=3) * 0.01) @ sc.pose.R
+        t0 = sc.pose.t + 0.01 * rng.normal(size=3)
+        R, t = est.refine_model((R0, t0), np.ones(obs.n_slices, bool))
+
+        def fun(x):
+            return pose_residuals(sc.lines, obs, so3_exp(x[:3]) @ R0, t0 + x[3:], 0.0)[: obs.n_events]
+
+        x = least_squares(fun, np.zeros(6), method="lm", xtol=1e-14, ftol=1e-14).x
+        assert rotation_error_deg(so3_exp(x[:3]) @ R0, R) < 1e-6
+        assert translation_error_pct(t0 + x[3:], t) < 1e-5
+
+
+def test_parallel_lines_skipped_and_not_found():
+    """Every triple of parallel lines is skipped (counted); no pose is reported."""
+    rng = np.random.default_rng(16)
+    sc = _scene(rng)
+    obs = sc.obs.window(0)
+    d = np.repeat(sc.lines.d[:1], len(sc.lines), axis=0)  # the same direction for every line
+    lines = Lines3D(d, np.cross(sc.lines.closest_points(), d))
+    res = estimate_pose(lines, obs, focal=F, rng=rng, options=RansacOptions(max_iterations=200))
+    assert not res.found and res.reason
+    assert res.models_skipped == res.iterations == 200 and res.models_tried == 0

@@ -3,7 +3,8 @@
 :func:`abs_pol_batch` / :func:`abs_pol_minimal_batch` (a RANSAC's minimal samples, or independent instances
 concatenated by :func:`stack_problems`) return a :class:`~._abs_pol.BatchResult` of arrays instead of
 :class:`~eventgeom.Pose` lists; same pipeline as :func:`~._abs_pol.abs_pol` without the per-instance checks
-and the LM refinement.
+and the LM refinement. :func:`abs_pol_minimal_rotations`: only the rotations of minimal samples (the
+three orthogonality equations as one degree-8 polynomial), for a RANSAC that scores them itself.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 
 from ..lines import Lines3D
 from ..observations import Observations
+from ._numba.abs_pol import p3l_rotations_batch
 from ._abs_pol import (
     IMAG_TOL,
     ORTH_WEIGHT,
@@ -27,7 +29,7 @@ from ._abs_pol import (
     _slice_arrays,
 )
 
-__all__ = ["abs_pol_batch", "abs_pol_minimal_batch", "stack_problems"]
+__all__ = ["abs_pol_batch", "abs_pol_minimal_batch", "abs_pol_minimal_rotations", "stack_problems"]
 
 Array = NDArray[np.float64]
 
@@ -137,3 +139,46 @@ def abs_pol_minimal_batch(lines: Lines3D, obs: Observations, slices: Any, *,
     d, m, n, G, _, _ = _batch_arrays(lines, obs, slices, 3, "abs_pol_minimal_batch")
     return _engine("abs_pol_minimal", d, m, n, G, w=orth_weight, frames=_frames(rng),
                    imag_tol=imag_tol, polish_steps=polish_steps)
+
+
+def abs_pol_minimal_rotations(lines: Lines3D, obs: Observations, slices: Any) -> tuple[Array, NDArray[np.int64]]:
+    """Every real rotation of each minimal sample: the cheap core of a RANSAC's hypotheses.
+
+    ``n_s . (R d_s) = 0`` for the three slices of a row of ``slices``, solved as one degree-8
+    polynomial (``R = Q_n' Rz(alpha) Rx(beta) Q_d`` meets the first equation; ``beta`` eliminated
+    from the other two; real roots by Sturm bisection and Newton,
+    :func:`~eventgeom.solvers._numba.abs_pol.p3l_rotations`). No translation, cost, ranking, polish
+    or second pass (see :func:`abs_pol_minimal_batch` for those).
+
+    Parameters
+    ----------
+    lines : Lines3D
+    obs : Observations
+        One instant (camera-frame slice normals).
+    slices : array-like of int, shape (B, 3)
+        Slice indices of each sample (of three distinct lines).
+
+    Returns
+    -------
+    R : ndarray, shape (B, 8, 3, 3)
+        World-to-camera rotations, the first ``count[b]`` of row ``b`` valid (the rest zeros).
+    count : ndarray of int, shape (B,)
+        Real solutions of each sample (0 to 8; 0 for a degenerate triple, e.g. parallel lines).
+    """
+    idx = np.asarray(slices)
+    _batch_check(lines, obs, idx, "abs_pol_minimal_rotations")
+    return p3l_rotations_batch(np.ascontiguousarray(lines.d, dtype=float), np.ascontiguousarray(obs.slice_line),
+                               np.ascontiguousarray(obs.slice_normal, dtype=float),
+                               np.ascontiguousarray(idx, dtype=np.int64))
+
+
+def _batch_check(lines: Any, obs: Any, idx: NDArray, solver: str) -> None:
+    if not isinstance(lines, Lines3D) or not isinstance(obs, Observations):
+        raise TypeError(f"{solver}: lines must be Lines3D and obs Observations")
+    if idx.ndim != 2 or idx.shape[1] != 3:
+        raise ValueError(f"{solver}: slices must have shape (B, 3), found {idx.shape}")
+    if not np.issubdtype(idx.dtype, np.integer):
+        raise ValueError(f"{solver}: slices must hold integer slice indices, found dtype {idx.dtype}")
+    if idx.size and (idx.min() < 0 or idx.max() >= obs.n_slices):
+        raise ValueError(f"{solver}: slices must index into [0, {obs.n_slices}), found range "
+                         f"[{idx.min()}, {idx.max()}]")

@@ -658,6 +658,16 @@ def _p3l(n, d, R_out, work, istack):  # pragma: no cover - compiled
     equation for every ``alpha, beta``; the other two are bilinear in ``(cos, sin, 1)`` of
     ``alpha`` and of ``beta``; eliminating ``beta`` leaves a degree-8 polynomial in
     ``tan((alpha - alpha0) / 2)`` (the 8 solutions), solved by :func:`real_poly_roots`."""
+    par = True  # three parallel directions: a one-parameter family of rotations, no isolated solution
+    n0 = np.sqrt(d[0, 0] ** 2 + d[0, 1] ** 2 + d[0, 2] ** 2)
+    for i in range(1, 3):
+        c0 = d[0, 1] * d[i, 2] - d[0, 2] * d[i, 1]
+        c1 = d[0, 2] * d[i, 0] - d[0, 0] * d[i, 2]
+        c2 = d[0, 0] * d[i, 1] - d[0, 1] * d[i, 0]
+        ni = np.sqrt(d[i, 0] ** 2 + d[i, 1] ** 2 + d[i, 2] ** 2)
+        par = par and np.sqrt(c0 * c0 + c1 * c1 + c2 * c2) <= 1e-9 * n0 * ni
+    if par:
+        return 0
     Qn = work[300:309].reshape((3, 3))
     Qd = work[309:318].reshape((3, 3))
     _frame_to(n[0], 2, Qn)
