@@ -295,6 +295,40 @@ def group_events(label, x, y, t, xn, yn, width, t_first, inv_slice, nb, n_keys):
 
 
 @jit
+def _median(r, k, buf):  # pragma: no cover - compiled
+    """Median of ``r[:k]`` (as ``np.median``) by quickselect in ``buf`` (no allocation, O(k))."""
+    for i in range(k):
+        buf[i] = r[i]
+    lo, hi, m = 0, k - 1, k // 2
+    while lo < hi:
+        piv = buf[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while buf[i] < piv:
+                i += 1
+            while buf[j] > piv:
+                j -= 1
+            if i <= j:
+                buf[i], buf[j] = buf[j], buf[i]
+                i += 1
+                j -= 1
+        if m <= j:
+            hi = j
+        elif m >= i:
+            lo = i
+        else:
+            break
+    upper = buf[m]
+    if k % 2:
+        return upper
+    lower = buf[0]
+    for i in range(1, m):  # the largest of the lower part
+        if buf[i] > lower:
+            lower = buf[i]
+    return 0.5 * (lower + upper) if m > 0 else upper
+
+
+@jit
 def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma: no cover - compiled
     """Robust event planes of slices whose events are contiguous (``start`` (S+1,)).
 
@@ -319,6 +353,7 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
         kmax = max(kmax, start[s + 1] - start[s])
     hn = np.empty((kmax, 3))
     r = np.empty(kmax)
+    buf = np.empty(kmax)
     M = np.empty((3, 3))
     H = np.empty((3, 3))
     for s in range(S):
@@ -346,7 +381,7 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
             n0, n1, n2 = V[0, 0], V[1, 0], V[2, 0]
             for e in range(k):
                 r[e] = abs(hn[e, 0] * n0 + hn[e, 1] * n1 + hn[e, 2] * n2)
-            sigma = max(1.4826 * np.median(r[:k]), min_sigma)
+            sigma = max(1.4826 * _median(r, k, buf), min_sigma)
             if it == iterations:
                 break
             m00, m01, m02, m11, m12, m22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
