@@ -158,3 +158,17 @@ def test_tracker_on_the_real_slice_is_scored(rec, wmap):
         assert np.isnan(tr.lock_on)
     with pytest.raises(ValueError, match="start"):
         pipeline.run_tracker(rec, wmap, 0.02, start="nowhere")
+
+
+def test_chain_started_by_the_cold_start(rec, wmap):
+    r = pipeline.run_sequence(rec, wmap, 0.02, association="cold", methods=("refined",), end=0.3)
+    m = r.method_index("refined")
+    if np.isnan(r.lock_on):  # the cold start found nothing: then no window may have a pose
+        assert not r.ok.any()
+        return
+    # measured: lock-on after 0.1 s of events, then 0.74 deg / 0.93 cm (median) like the chain from the truth
+    before = r.t0 - r.width / 2 < r.t0[0] - r.width / 2 + r.lock_on - 1e-9
+    assert not r.ok[m, before].any()
+    after = r.ok[m] & ~before
+    assert after.sum() >= 0.8 * (~before).sum() and not r.mirror.any()
+    assert np.median(r.rot_deg[m, after]) < 1.0 and np.median(r.centre_cm[m, after]) < 1.4

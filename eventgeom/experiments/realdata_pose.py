@@ -120,7 +120,7 @@ def fig_window_sizes(runs: list[PoseRun]) -> Any:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(13, 4.2))
-    assocs = sorted({r.association for r in runs}, key=["truth", "frontend"].index)
+    assocs = sorted({r.association for r in runs}, key=["truth", "frontend", "cold"].index)
     widths = sorted({1000 * r.width for r in runs})
     for a_i, assoc in enumerate(assocs):
         rs = sorted([r for r in runs if r.association == assoc], key=lambda r: r.width)
@@ -132,7 +132,7 @@ def fig_window_sizes(runs: list[PoseRun]) -> Any:
                 x.append(1000 * r.width)
                 rot.append(np.median(r.rot_deg[m, ok]) if ok.any() else np.nan)
                 cen.append(np.median(r.centre_cm[m, ok]) if ok.any() else np.nan)
-            style = "o-" if a_i == 0 else "s--"
+            style = ("o-", "s--", "^:")[a_i % 3]
             ax[0].plot(x, rot, style, color=_COLOURS.get(name), label=f"{name}, {assoc}")
             ax[1].plot(x, cen, style, color=_COLOURS.get(name), label=f"{name}, {assoc}")
     for w, (tr, tc) in TARGETS.items():
@@ -189,7 +189,7 @@ def save_figures(rec: EcdRecording, wmap: WallMap, runs: list[PoseRun], out: Any
     for r in runs:
         tag = f"{r.association}_{1000 * r.width:g}ms"
         extra = {f"tracker ({tr.start})": tracker_curve(tr) for tr in (trackers or [])
-                 if abs(tr.width - r.width) < 1e-9 and r.association == "frontend"}
+                 if abs(tr.width - r.width) < 1e-9 and r.association == ("cold" if tr.start == "cold" else "frontend")}
         save(fig_error_vs_time(rec, wmap, r, extra), f"real_pose_error_{tag}")
         method = "refined" if "refined" in r.methods else r.methods[0]
         if r.ok[r.method_index(method)].any():

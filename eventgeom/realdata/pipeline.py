@@ -33,7 +33,9 @@ __all__ = ["METHODS", "ASSOCIATIONS", "WINDOWS_MS", "PoseOptions", "PoseRun", "T
 Array = NDArray[np.float64]
 
 METHODS = ("abs_lin", "abs_pol", "refined", "robust", "joint")
-ASSOCIATIONS = ("truth", "frontend")
+ASSOCIATIONS = ("truth", "frontend", "cold")
+#: Spans (s) of events from the first window's start given to the cold start, tried in turn until it finds a pose.
+COLD_SPANS = (0.02, 0.05, 0.1, 0.2, 0.4)
 WINDOWS_MS = (5, 10, 20, 50)
 #: A joint estimate is reliable only with a 3-sigma rotation bound below this (the solvers' bound); the
 #: velocity's own verdict is not used (over one window it is not determined, see the notes).
@@ -110,6 +112,9 @@ class PoseRun:
         Errors to the ground truth (NaN where not ``ok``).
     reasons : list of list of str
         Why a window has no estimate, per method.
+    lock_on : float
+        With ``association="cold"``: seconds of events the cold start needed before the first window
+        (NaN: it found no pose); 0 otherwise.
     """
 
     width: float
@@ -128,6 +133,7 @@ class PoseRun:
     rot_deg: Array
     centre_cm: Array
     reasons: list[list[str]] = field(default_factory=list)
+    lock_on: float = 0.0
 
     def method_index(self, method: str) -> int:
         if method not in self.methods:
@@ -149,7 +155,8 @@ class PoseRun:
             r, c = self.rot_deg[m, ok], self.centre_cm[m, ok]
             rows.append(dict(
                 association=self.association, window_ms=round(1000 * self.width, 3), method=name,
-                windows=int(self.t0.size), kept=int(ok.sum()), reliable=int(self.reliable[m].sum()),
+                windows=int(self.t0.size), lock_on_s=self.lock_on, kept=int(ok.sum()),
+                reliable=int(self.reliable[m].sum()),
                 mirrors=int(self.mirror[m].sum()),
                 med_rot_deg=_q(r, 50), p90_rot_deg=_q(r, 90), med_centre_cm=_q(c, 50), p90_centre_cm=_q(c, 90),
                 max_rot_deg=_q(r, 100), med_rot_deg_reliable=_q(self.rot_deg[m, self.reliable[m]], 50),
@@ -298,10 +305,12 @@ def run_sequence(rec: EcdRecording, wmap: Any, width: float, *, association: str
         Line map with ``plane_n``, ``plane_d``, ``camera_offset``, ``support`` (metres, world frame).
     width : float
         Window length (s).
-    association : {"truth", "frontend"}
+    association : {"truth", "frontend", "cold"}
         Events associated at the ground truth of ``t0``, or from the previous window's estimate of each
-        method (its own chain; the first window from the ground truth; a window without an estimate keeps
-        the last one as prediction).
+        method (its own chain; a window without a reliable estimate keeps the last one as prediction),
+        started from the ground truth (``"frontend"``) or with no pose (``"cold"``): then
+        :func:`eventgeom.frontend.cold_start` on the first :data:`COLD_SPANS` seconds of events, in turn,
+        until it finds a pose; windows starting before the end of that span get none (``lock_on``).
     methods : sequence of str
         Subset of :data:`METHODS`.
     options : PoseOptions, optional
@@ -343,6 +352,16 @@ def run_sequence(rec: EcdRecording, wmap: Any, width: float, *, association: str
     reasons: list[list[str]] = [[""] * W for _ in range(M)]
     pred = [Pose(R_gt[0], t_gt[0]) if W else None] * M
     plane = (wmap.plane_n, float(wmap.plane_d))
+    lock_on, first = 0.0, 0
+    if association == "cold" and W:
+        cold, lock_on = _cold_start(rec, cam, line_map, float(starts[0]), plane)
+        first = int(np.searchsorted(starts, starts[0] + lock_on - 1e-9)) if cold is not None else W
+        pred = [cold] * M
+        for m in range(M):
+            for i in range(min(first, W)):
+                reasons[m][i] = "before the cold start's lock-on"
+        if cold is None:
+            lock_on = math.nan
     passes = 1 if association == "truth" else max(1, int(opt.frontend_passes))
     it: Any = range(W)
     if progress:
@@ -350,6 +369,8 @@ def run_sequence(rec: EcdRecording, wmap: Any, width: float, *, association: str
 
         it = tqdm(it, desc=f"{association} {1000 * width:g} ms", unit="window", leave=False)
     for i in it:
+        if i < first:
+            continue
         ev = rec.events.between(starts[i], starts[i] + width)
         shared = _observe(ev, cam, line_map, Pose(R_gt[i], t_gt[i]), t0[i], opt) if association == "truth" else None
         for m, name in enumerate(methods):
@@ -377,7 +398,23 @@ def run_sequence(rec: EcdRecording, wmap: Any, width: float, *, association: str
                 pred[m] = pose
     rot, cen = pose_errors(R, t, R_gt[None], t_gt[None])
     return PoseRun(width, association, methods, t0, R_gt, t_gt, R, t, ok, reliable, mirror, n_lines, n_events,
-                   np.where(ok, rot, np.nan), np.where(ok, cen, np.nan), reasons)
+                   np.where(ok, rot, np.nan), np.where(ok, cen, np.nan), reasons, lock_on)
+
+
+def _cold_start(rec: EcdRecording, cam: Any, line_map: Any, t_start: float,
+                plane: tuple[Any, float]) -> tuple[Pose | None, float]:
+    """The cold start's pose on the first ``span`` seconds of events (:data:`COLD_SPANS` in turn) and the
+    span that gave it; ``(None, last span)`` when none did. A pose behind the wall is not accepted."""
+    from ..frontend import ColdStartOptions, cold_start
+
+    for span in COLD_SPANS:
+        ev = rec.events.between(t_start, t_start + span)
+        if len(ev) == 0:
+            continue
+        res = cold_start(ev, cam, line_map, options=ColdStartOptions(max_window=span))
+        if res.found and res.pose is not None and not behind_plane(res.pose, *plane):
+            return res.pose, float(span)
+    return None, float(COLD_SPANS[-1])
 
 
 @dataclass
@@ -529,7 +566,9 @@ def register_cli(subparsers: Any) -> None:
                                                 "0.5 s excerpt)")
     p.add_argument("--windows", default=",".join(map(str, WINDOWS_MS)), help="window lengths in ms, comma-separated")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {','.join(METHODS)}")
-    p.add_argument("--association", default=",".join(ASSOCIATIONS), help="truth, frontend or both")
+    p.add_argument("--association", default=",".join(ASSOCIATIONS),
+                   help="comma-separated: truth (associate at the ground truth), frontend (from the previous "
+                        "estimate, started at the ground truth), cold (the same, started by the cold start)")
     p.add_argument("--start", type=float, default=None, help="first time (s)")
     p.add_argument("--end", type=float, default=None, help="last time (s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
