@@ -14,6 +14,7 @@ import numpy as np
 from ..solvers._kernels import eigh3, jit
 
 STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = 0, 1, 2
+IRLS_SAMPLE = 512  #: the robust (IRLS) iterations of a slice fit run on a regular sample of at most this many events
 
 
 @jit
@@ -332,8 +333,9 @@ def _median(r, k, buf):  # pragma: no cover - compiled
 def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma: no cover - compiled
     """Robust event planes of slices whose events are contiguous (``start`` (S+1,)).
 
-    Per slice: Tukey IRLS on the unit bearings (scale ``1.4826 MAD``, floored at ``min_sigma``),
-    inliers ``|r| <= inlier_k sigma``, then the total-least-squares normal of the inliers, their
+    Per slice: Tukey IRLS on the unit bearings (scale ``1.4826 MAD``, floored at ``min_sigma``; on a
+    regular sample of at most :data:`IRLS_SAMPLE` events), inliers ``|r| <= inlier_k sigma`` among
+    all events, then the total-least-squares normal of the inliers, their
     residual std ``sigma`` (``h . n``, ``k - 2`` dof), the in-plane inverse scatter ``C_s`` of
     ``H = sum h h'``, mean time and the eigenvalues of their 2D scatter. Returns
     ``(n, sigma, C, tmean, l1, l2, n_inliers, inlier)``.
@@ -351,6 +353,7 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
     kmax = 0
     for s in range(S):
         kmax = max(kmax, start[s + 1] - start[s])
+    kmax = min(kmax, IRLS_SAMPLE)
     hn = np.empty((kmax, 3))
     r = np.empty(kmax)
     buf = np.empty(kmax)
@@ -361,9 +364,12 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
         k = b - a
         if k < 3:
             continue
+        # the IRLS runs on a regular sample of at most IRLS_SAMPLE events; inliers and TLS use all
+        stride = (k + IRLS_SAMPLE - 1) // IRLS_SAMPLE
+        ks = (k + stride - 1) // stride
         m00, m01, m02, m11, m12, m22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        for e in range(k):
-            q0, q1, q2 = h[a + e, 0], h[a + e, 1], h[a + e, 2]
+        for e in range(ks):
+            q0, q1, q2 = h[a + e * stride, 0], h[a + e * stride, 1], h[a + e * stride, 2]
             nr = 1.0 / np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
             q0, q1, q2 = q0 * nr, q1 * nr, q2 * nr
             hn[e, 0], hn[e, 1], hn[e, 2] = q0, q1, q2
@@ -374,19 +380,20 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
             m12 += q1 * q2
             m22 += q2 * q2
         sigma = 0.0
+        n0, n1, n2 = 0.0, 0.0, 1.0
         for it in range(iterations + 1):
             M[0, 0], M[0, 1], M[0, 2], M[1, 1], M[1, 2], M[2, 2] = m00, m01, m02, m11, m12, m22
             M[1, 0], M[2, 0], M[2, 1] = m01, m02, m12
             _, V = eigh3(M)
             n0, n1, n2 = V[0, 0], V[1, 0], V[2, 0]
-            for e in range(k):
+            for e in range(ks):
                 r[e] = abs(hn[e, 0] * n0 + hn[e, 1] * n1 + hn[e, 2] * n2)
-            sigma = max(1.4826 * _median(r, k, buf), min_sigma)
+            sigma = max(1.4826 * _median(r, ks, buf), min_sigma)
             if it == iterations:
                 break
             m00, m01, m02, m11, m12, m22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
             ic = 1.0 / (tukey_c * sigma)
-            for e in range(k):
+            for e in range(ks):
                 u = r[e] * ic
                 if u < 1.0:
                     w = (1.0 - u * u) ** 2
@@ -403,24 +410,25 @@ def fit_slices(h, t, start, iterations, tukey_c, inlier_k, min_sigma):  # pragma
         tsum = 0.0
         lim = inlier_k * sigma
         for e in range(k):
-            if r[e] <= lim:
+            p0, p1, p2 = h[a + e, 0], h[a + e, 1], h[a + e, 2]
+            nr = 1.0 / np.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+            q0, q1, q2 = p0 * nr, p1 * nr, p2 * nr
+            if abs(q0 * n0 + q1 * n1 + q2 * n2) <= lim:
                 inl[a + e] = True
                 m += 1
                 tsum += t[a + e]
-                q0, q1, q2 = hn[e, 0], hn[e, 1], hn[e, 2]
                 m00 += q0 * q0
                 m01 += q0 * q1
                 m02 += q0 * q2
                 m11 += q1 * q1
                 m12 += q1 * q2
                 m22 += q2 * q2
-                q0, q1, q2 = h[a + e, 0], h[a + e, 1], h[a + e, 2]
-                h00 += q0 * q0
-                h01 += q0 * q1
-                h02 += q0 * q2
-                h11 += q1 * q1
-                h12 += q1 * q2
-                h22 += q2 * q2
+                h00 += p0 * p0
+                h01 += p0 * p1
+                h02 += p0 * p2
+                h11 += p1 * p1
+                h12 += p1 * p2
+                h22 += p2 * p2
         cnt[s] = m
         if m < 3:
             continue
