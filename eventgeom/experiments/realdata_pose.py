@@ -118,6 +118,7 @@ def fig_window_sizes(runs: list[PoseRun]) -> Any:
     """Median rotation and camera-centre error against the window length, per method and association,
     with the targets (crosses) and the lines / events used per window on the axis labels."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullLocator
 
     fig, ax = plt.subplots(1, 2, figsize=(13, 4.2))
     assocs = sorted({r.association for r in runs}, key=["truth", "frontend", "cold"].index)
@@ -151,6 +152,7 @@ def fig_window_sizes(runs: list[PoseRun]) -> Any:
     for a, yl in zip(ax, ("median rotation error (deg)", "median camera-centre error (cm)")):
         a.set_xscale("log")
         a.set_yscale("log")
+        a.xaxis.set_minor_locator(NullLocator())
         a.set_xticks(widths)
         a.set_xticklabels(labels, fontsize=8)
         a.set_ylabel(yl)
