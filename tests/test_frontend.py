@@ -304,6 +304,9 @@ def test_time_slices_and_dropped_slices():
     obs3, rep3 = frontend.process_window(s.events, CAM, m, pose, vel, t0=T_MID,
                                          slice_options={"min_events": 10 ** 6})
     assert obs3.n_slices == 0 and rep3.counts["dropped_few"] >= rep1.counts["slices"] and not rep3.ok
+    # 10 ns slices: ~8e6 (line, bin) keys for ~1e4 events; a few events per slice, all dropped, flagged
+    obs4, rep4 = frontend.process_window(s.events, CAM, m, pose, vel, t0=T_MID, slice_duration=1e-8)
+    assert obs4.n_slices == 0 and not rep4.ok and rep4.counts["dropped_few"] >= 0.5 * rep1.counts["inliers"]
 
 
 def test_bad_input():

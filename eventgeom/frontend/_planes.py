@@ -122,10 +122,20 @@ def build_observations(events: EventArray, camera: PinholeCamera, line_map: Line
         inv_slice = 1.0 / slice_duration
     else:
         nb, inv_slice = 1, 0.0
-    sel, kc, h, et = _kernels.group_events(lab_all, events.x, events.y, events.t, tab.xn, tab.yn, tab.width, t_first,
-                                           inv_slice, nb, L * nb)
-    uk = np.flatnonzero(kc)
-    cnt = kc[uk]
+    if L * nb <= max(4 * len(events), 1 << 20):
+        sel, kc, h, et = _kernels.group_events(lab_all, events.x, events.y, events.t, tab.xn, tab.yn, tab.width,
+                                               t_first, inv_slice, nb, L * nb)
+        uk = np.flatnonzero(kc)
+        cnt = kc[uk]
+    else:  # more (line, bin) keys than events: number the keys present first
+        a = lab_all >= 0
+        bins = np.minimum(((events.t[a] - t_first) * inv_slice).astype(np.int64), nb - 1)
+        ukeys, compact = np.unique(lab_all[a] * nb + bins, return_inverse=True)
+        lab_c = np.full(len(events), -1, np.int64)
+        lab_c[a] = compact
+        sel, kc, h, et = _kernels.group_events(lab_c, events.x, events.y, events.t, tab.xn, tab.yn, tab.width,
+                                               0.0, 0.0, 1, ukeys.size)
+        uk, cnt = ukeys, kc
     start = np.zeros(uk.size + 1, np.int64)
     np.cumsum(cnt, out=start[1:])
     f = 0.5 * (camera.fx + camera.fy)
