@@ -18,74 +18,14 @@ of the mean. ``--jitter-only``: the 1 ms level alone.
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from scipy.stats import chi2
 
-from eventgeom.metrics import rotation_error_deg, translation_error_pct, velocity_error_pct
+from eventgeom.experiments.joint import LEVELS, accuracy, consistency
 from eventgeom.simulate import REFERENCE_PROTOCOL, reference_scene
-from eventgeom.solvers import abs_pol, refine_pose, vel_lin, vel_opt
-from eventgeom.solvers._joint import nees, pose_covariance, refine_pose_velocity, velocity_covariance
-
-
-def _errors(sc, p, v) -> dict:
-    return dict(rot_deg=rotation_error_deg(sc.pose.R, p.R), trans_pct=translation_error_pct(sc.pose.t, p.t),
-                omega_pct=velocity_error_pct(sc.velocity.omega, v.omega), v_pct=velocity_error_pct(sc.velocity.v, v.v))
-
-
-def accuracy(n: int, seed: int = 0) -> pd.DataFrame:
-    rows = []
-    for i in range(n):
-        sc = reference_scene(np.random.default_rng([seed, i]), **REFERENCE_PROTOCOL)
-        L, o = sc.lines, sc.obs
-        t = time.perf_counter()
-        p0 = abs_pol(L, o.window(0), refine=True)[0]
-        t_pose = time.perf_counter() - t
-        t = time.perf_counter()
-        vo = vel_opt(L, o, p0)[0]
-        secs = t_pose + time.perf_counter() - t
-        rows.append(dict(trial=i, method="independent", seconds=secs, **_errors(sc, p0, vo)))
-        v0 = vel_lin(L, o, p0)[0]
-        for name, start, kw in (("joint", (p0, v0), {}), ("joint_offsets", (p0, v0), dict(time_offsets=True)),
-                                ("floor", (sc.pose, sc.velocity), {}),
-                                ("floor_offsets", (sc.pose, sc.velocity), dict(time_offsets=True))):
-            t = time.perf_counter()
-            p, v = refine_pose_velocity(L, o, *start, **kw)
-            rows.append(dict(trial=i, method=name, seconds=time.perf_counter() - t, **_errors(sc, p, v)))
-    return pd.DataFrame(rows)
-
-
-LEVELS = ((0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (1.0, 1e-3))
-
-
-def consistency(n: int, seed: int = 1, levels=LEVELS) -> pd.DataFrame:
-    rows = []
-    proto = {k: v for k, v in REFERENCE_PROTOCOL.items() if k not in ("pixel_noise", "time_noise")}
-    for px, tn in levels:
-        for i in range(n):
-            sc = reference_scene(np.random.default_rng([seed, int(10 * px), int(tn * 1e4), i]), pixel_noise=px,
-                                 time_noise=tn, **proto)
-            L, o = sc.lines, sc.obs
-            w0 = o.window(0)
-            p = refine_pose(L, w0, sc.pose, orth_weight=0.0)
-            base = dict(trial=i, noise_px=px, time_noise_ms=1e3 * tn)
-            rows.append(dict(base, estimate="pose", dof=6, nees=nees(pose_covariance(L, w0, p), sc.pose, p)))
-            v = vel_opt(L, o, sc.pose)[0]
-            rows.append(dict(base, estimate="velocity", dof=6,
-                             nees=nees(velocity_covariance(L, o, sc.pose, v), vel_true=sc.velocity, vel_est=v)))
-            pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True)
-            rows.append(dict(base, estimate="joint", dof=12,
-                             nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
-            if tn > 0:  # offsets; the window-time noise propagated into the covariance (time_sigma)
-                for name, kw in (("joint_offsets", dict(time_offsets=True)), ("joint_time_sigma", dict(time_sigma=tn)),
-                                 ("joint_offsets_time_sigma", dict(time_offsets=True, time_sigma=tn))):
-                    pj, vj, info = refine_pose_velocity(L, o, p, vel_lin(L, o, p)[0], return_info=True, **kw)
-                    rows.append(dict(base, estimate=name, dof=12,
-                                     nees=nees(info.detail["covariance"], sc.pose, pj, sc.velocity, vj)))
-    return pd.DataFrame(rows)
+from eventgeom.solvers._joint import refine_pose_velocity
 
 
 def main() -> None:

@@ -28,10 +28,9 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices: no BLAS threads
 
 import numpy as np  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
 
-from eventgeom import Observations  # noqa: E402
 from eventgeom.experiments.baselines import poselib_available, poselib_pnpl  # noqa: E402
+from eventgeom.experiments.robust import corrupt, wilson  # noqa: E402
 from eventgeom.metrics import rotation_error_deg, translation_error_pct  # noqa: E402
 from eventgeom.robust import PoseEstimator, RansacOptions, estimate_pose  # noqa: E402
 from eventgeom.simulate import reference_scene  # noqa: E402
@@ -41,30 +40,10 @@ from eventgeom.solvers._abs_pol_batch import abs_pol_minimal_rotations  # noqa: 
 BUDGET_100 = RansacOptions(max_iterations=100)
 
 
-def corrupt(rng: np.random.Generator, obs: Observations, n_lines: int, frac: float) -> tuple[Observations, NDArray]:
-    """``obs`` with a fraction ``frac`` of its slices given a random other line, and the right slices (S,)."""
-    bad = rng.choice(obs.n_slices, int(round(frac * obs.n_slices)), replace=False)
-    sl = obs.slice_line.copy()
-    sl[bad] = (sl[bad] + rng.integers(1, n_lines, bad.size)) % n_lines
-    good = np.ones(obs.n_slices, bool)
-    good[bad] = False
-    return Observations(sl, obs.slice_time, obs.slice_normal, obs.slice_window, obs.event_slice,
-                        obs.event_bearing, obs.event_time, obs.t0), good
-
-
 def timed(fn, *args, **kw):
     w, c = time.perf_counter(), time.process_time()
     out = fn(*args, **kw)
     return out, time.perf_counter() - w, time.process_time() - c
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial rate ``k / n`` (percent)."""
-    p = k / n
-    den = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / den
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return 100 * (c - h), 100 * (c + h)
 
 
 def solver_cost(rng: np.random.Generator, fn, repeat: int = 30) -> tuple[float, float]:
@@ -90,11 +69,12 @@ def main() -> None:
                               time_noise=1e-3) for _ in range(args.trials)]
     # warm-up (numba kernels load)
     estimate_pose(scenes[0].lines, scenes[0].obs.window(0), focal=800.0)
-    for name, fn in (("abs_pol_minimal_batch", abs_pol_minimal_batch), ("abs_pol_minimal_rotations", abs_pol_minimal_rotations)):
+    for name, fn in (("abs_pol_minimal_batch", abs_pol_minimal_batch),
+                     ("abs_pol_minimal_rotations", abs_pol_minimal_rotations)):
         w, c = solver_cost(rng, fn)
         print(f"{name}: {w:.1f} us wall / {c:.1f} us CPU per sample")
-    head = (f"{'wrong':>5} {'method':>8} {'success %':>9} {'95 % CI':>13} {'found %':>7} {'>5deg found':>11} {'med deg':>8} "
-            f"{'med t %':>7} {'ms wall':>8} {'ms CPU':>7} {'samples':>7}")
+    head = (f"{'wrong':>5} {'method':>8} {'success %':>9} {'95 % CI':>13} {'found %':>7} {'>5deg found':>11} "
+            f"{'med deg':>8} {'med t %':>7} {'ms wall':>8} {'ms CPU':>7} {'samples':>7}")
     print(head)
     for frac in args.fractions:
         crng = np.random.default_rng([args.seed, int(round(1000 * frac))])
@@ -138,7 +118,8 @@ def main() -> None:
             med[name] = (np.median(w), np.median(c))
             bad = int(np.sum(found.astype(bool) & (er > 5)))
             lo, hi = wilson(int(ok.sum()), len(ok))
-            print(f"{frac:>5.0%} {name:>8} {100 * ok.mean():>9.1f} {f'[{lo:.1f}, {hi:.1f}]':>13} {100 * found.mean():>7.1f} "
+            ci = f"[{lo:.1f}, {hi:.1f}]"
+            print(f"{frac:>5.0%} {name:>8} {100 * ok.mean():>9.1f} {ci:>13} {100 * found.mean():>7.1f} "
                   f"{bad:>11d} {np.median(er[fin]):>8.3f} {np.median(et[fin]):>7.3f} "
                   f"{1e3 * np.median(w):>8.2f} {1e3 * np.median(c):>7.2f} {np.median(it):>7.0f}")
         if "poselib" in med:

@@ -234,26 +234,33 @@ def test_real_poly_roots_against_numpy():
         np.testing.assert_allclose(np.sort(out[:m]), real, atol=1e-8 * (1 + np.abs(r).max()))
 
 
-def test_slice_score_is_the_events_pixel_distances(scenes):
-    """A slice's summed squared distances from its scatter equal the per-event sum; masks and score follow."""
+def test_event_score_is_the_per_event_msac(scenes):
+    """The compiled search's score (events grouped by slice) is the per-event MSAC of ``score_poses``;
+    the slice mask is "more than half of its events within the threshold and in front"."""
+    from eventgeom.geometry import so3_exp
+    from eventgeom.robust import _kernels
+
     sc = scenes[4]
-    obs = sc.obs.window(0)
+    obs, _ = corrupt(np.random.default_rng(13), sc.obs.window(0), 20, 0.3)
     est = PoseEstimator(sc.lines, obs, 3.0, F)
     rng = np.random.default_rng(13)
-    from eventgeom.geometry import so3_exp
-
-    for k in range(5):
-        R = so3_exp(rng.normal(size=3) * 0.01 * k) @ sc.pose.R
-        t = sc.pose.t + rng.normal(size=3) * 0.01 * k
-        r2 = est.event_inliers((R, t))[0]
-        per_slice = np.bincount(obs.event_slice, weights=r2, minlength=obs.n_slices)
+    for k in range(6):
+        R = so3_exp(rng.normal(size=3) * 0.004 * k) @ sc.pose.R
+        t = sc.pose.t + rng.normal(size=3) * 0.004 * k
         s, inl = est.score_model((R, t))
-        want_inl = per_slice < 9.0 * est.cnt
-        front = est.event_inliers((R, t))[2]
-        assert np.array_equal(inl, front)
-        # score: inlier slices add their distances, the others 9 px^2 per event
-        np.testing.assert_allclose(s, np.sum(np.where(inl, per_slice, 9.0 * est.cnt)), rtol=1e-9)
-        assert np.all(inl <= want_inl)  # an inlier slice is within the threshold (and in front)
+        ref, n_ref = _kernels.score_poses(*est._args, R[None], t[None], 9.0, F * F, 0.5)
+        np.testing.assert_allclose(s, ref[0], rtol=1e-9)
+        assert inl.sum() == n_ref[0]
+        r2, front = _kernels.event_residuals(*est._args, R, t, F * F)
+        ok = np.bincount(obs.event_slice, weights=(r2 < 9.0) & front, minlength=obs.n_slices)
+        assert np.array_equal(inl, ok > 0.5 * est.cnt)
+    # the batched scores are the single ones
+    Rs = np.stack([so3_exp(rng.normal(size=3) * 0.01) @ sc.pose.R for _ in range(4)])
+    ts = sc.pose.t + 0.01 * rng.normal(size=(4, 3))
+    sb, nb = est.score_models((Rs, ts))
+    for i in range(4):
+        s1, inl1 = est.score_model((Rs[i], ts[i]))
+        assert sb[i] == s1 and nb[i] == inl1.sum()
 
 
 def test_verdict_matches_pose_verdict(scenes):
@@ -293,8 +300,8 @@ def test_local_optimisation_reaches_the_event_distance_optimum(scenes):
         t0 = sc.pose.t + 0.01 * rng.normal(size=3)
         R, t = est.refine_model((R0, t0), np.ones(obs.n_slices, bool))
 
-        def fun(x):
-            return pose_residuals(sc.lines, obs, so3_exp(x[:3]) @ R0, t0 + x[3:], 0.0)[: obs.n_events]
+        def fun(x, lines=sc.lines, obs=obs, R0=R0, t0=t0):
+            return pose_residuals(lines, obs, so3_exp(x[:3]) @ R0, t0 + x[3:], 0.0)[: obs.n_events]
 
         x = least_squares(fun, np.zeros(6), method="lm", xtol=1e-14, ftol=1e-14).x
         assert rotation_error_deg(so3_exp(x[:3]) @ R0, R) < 1e-6

@@ -6,6 +6,9 @@ grouped by slice or not), ``h`` (E, 3) bearings ``(x, y, 1)``. Residuals are squ
 event-to-projected-line distances in pixels (``f2``: focal length squared), truncated at ``thr2``
 (MSAC); an event whose point on the line lies behind the camera counts as an outlier; a slice is an
 inlier when more than ``half`` of its events are, and an outlier slice scores ``thr2`` per event.
+Pose search (:func:`pose_search`): one batch of minimal samples drawn, checked for degeneracy, solved
+(:func:`~eventgeom.solvers._numba.abs_pol.p3l_rotations`), screened and scored in one call;
+:func:`pose_gauss_newton`: the local optimisation; :func:`verdict_terms`: the verdict's sums.
 """
 
 from __future__ import annotations
@@ -15,8 +18,9 @@ import numpy as np
 from ..solvers._kernels import jit
 from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
-__all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "slice_score",
-           "slice_scores", "sample_candidates", "pose_search", "pose_gauss_newton"]
+__all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "sample_candidates",
+           "pose_search", "pose_gauss_newton", "event_score", "event_scores",
+           "pair_tables", "slice_means", "verdict_terms"]
 
 
 @jit
@@ -195,51 +199,6 @@ def velocity_event_residuals(A0, M0, es, h, tau, w, v, f2):  # pragma: no cover 
 
 # ---------------------------------------------------------------------------- pose: compiled search
 @jit
-def _slice_sse(R, t, d, m, G, hb, f2):  # pragma: no cover - compiled
-    """Sum of squared pixel distances of a slice's events to the line ``(d, m)`` under ``(R, t)``
-    (``|G l|^2 / |l_xy|^2`` times ``f2``, ``G' G`` the slice's event scatter) and whether the slice's
-    mean bearing ``hb`` sees the line in front (``hb . (a x l) > 0``)."""
-    a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
-    a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
-    a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
-    l0 = R[0, 0] * m[0] + R[0, 1] * m[1] + R[0, 2] * m[2] + t[1] * a2 - t[2] * a1
-    l1 = R[1, 0] * m[0] + R[1, 1] * m[1] + R[1, 2] * m[2] + t[2] * a0 - t[0] * a2
-    l2 = R[2, 0] * m[0] + R[2, 1] * m[1] + R[2, 2] * m[2] + t[0] * a1 - t[1] * a0
-    rho2 = l0 * l0 + l1 * l1
-    q = 0.0
-    for i in range(3):
-        g = G[i, 0] * l0 + G[i, 1] * l1 + G[i, 2] * l2
-        q += g * g
-    sse = f2 * q / rho2 if rho2 > 0.0 else np.inf
-    c0 = a1 * l2 - a2 * l1
-    c1 = a2 * l0 - a0 * l2
-    c2 = a0 * l1 - a1 * l0
-    front = hb[0] * c0 + hb[1] * c1 + hb[2] * c2 > 0.0
-    return sse, front
-
-
-@jit
-def slice_score(D, Mo, sl, G, hb, cnt, R, t, thr2, f2, inl):  # pragma: no cover - compiled
-    """MSAC score over slices of one pose: a slice is an inlier (``inl[s]``) when it sees its line in
-    front and its events' mean squared pixel distance is below ``thr2``; an inlier adds its squared
-    distances, any other slice ``thr2`` per event. Returns ``(score, inlier count)``."""
-    total = 0.0
-    n_in = 0
-    for s in range(sl.shape[0]):
-        inl[s] = False
-        if cnt[s] <= 0.0:
-            continue
-        sse, front = _slice_sse(R, t, D[sl[s]], Mo[sl[s]], G[s], hb[s], f2)
-        if front and sse < thr2 * cnt[s]:
-            inl[s] = True
-            total += sse
-            n_in += 1
-        else:
-            total += thr2 * cnt[s]
-    return total, n_in
-
-
-@jit
 def _sample_translation(R, D, Mo, sl, G, smp):  # pragma: no cover - compiled
     """Least-squares ``t`` of a minimal sample's three slices under ``R``: the rows
     ``(G_s,i x a_s) . t = G_s,i . b_s`` (``a = R d``, ``b = R m``) of each slice's scatter root; NaN
@@ -287,12 +246,13 @@ def _degenerate(li, par, cop, dn, tol):  # pragma: no cover - compiled
 
 
 @jit
-def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_tol, thr2, f2,
-                screen, best_score):  # pragma: no cover - compiled
+def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
+                half, screen, best_score):  # pragma: no cover - compiled
     """One batch of the robust pose search: ``n_want`` minimal samples drawn from the uniform numbers
     ``u`` (M, 3) over ``pool`` (usable slices; triples repeating a line are redrawn), degenerate
     triples skipped, every real rotation of :func:`p3l_rotations` with its sample's translation
-    scored as :func:`slice_score`, where slices failing the orthogonality screen
+    scored as :func:`event_score` (events grouped by slice: ``hs``, ``off``), where slices failing the
+    orthogonality screen
     ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers without their pixel distances;
     a candidate is dropped as soon as its score (from that lower bound on) reaches
     ``min(best_score, batch best)``. Returns the batch's best ``R, t, score, n_in`` and the counts ``drawn, skipped,
@@ -361,12 +321,9 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hb, cnt, par, cop, dn, deg_
             for s in range(S):
                 if not ok_s[s]:
                     continue
-                sse, front = _slice_sse(R, t, D[sl[s]], Mo[sl[s]], G[s], hb[s], f2)
-                if front and sse < thr2 * cnt[s]:
-                    sc += sse
-                    n_in += 1
-                else:
-                    sc += thr2 * cnt[s]
+                sh, ok = _slice_events_score(R, t, D[sl[s]], Mo[sl[s]], hs, off[s], off[s + 1], f2, thr2, half)
+                sc += sh
+                n_in += ok
                 if sc >= bound:
                     break
             if sc < best:
@@ -490,18 +447,6 @@ def sample_candidates(D, Mo, sl, N, G, samples):  # pragma: no cover - compiled
 
 
 @jit
-def slice_scores(D, Mo, sl, G, hb, cnt, Rs, ts, thr2, f2):  # pragma: no cover - compiled
-    """:func:`slice_score` of every candidate ``Rs`` (K, 3, 3), ``ts`` (K, 3): scores (K,), inlier counts (K,)."""
-    K = Rs.shape[0]
-    out = np.empty(K)
-    n_in = np.zeros(K, np.int64)
-    inl = np.empty(sl.shape[0], dtype=np.bool_)
-    for k in range(K):
-        out[k], n_in[k] = slice_score(D, Mo, sl, G, hb, cnt, Rs[k], ts[k], thr2, f2, inl)
-    return out, n_in
-
-
-@jit
 def pair_tables(D, Mo, tol):  # pragma: no cover - compiled
     """Unit directions (L, 3) and the pairwise parallel (``|d_i x d_j| < tol``) and coplanar
     (reciprocal product below ``tol (1 + max |m|)``, unit directions) flags (L, L) of the lines."""
@@ -597,3 +542,65 @@ def verdict_terms(D, Mo, sl, N, es, h, inl, R, t):  # pragma: no cover - compile
         dof += max(cnt[s] - 2.0, 0.0)
     depth = np.median(lam[:n_ev]) if n_ev > 0 else np.nan
     return n_ev, front / max(n_ev, 1), sse, fit, dof, depth
+
+
+@jit
+def _slice_events_score(R, t, d, m, hs, lo, hi, f2, thr2, half):  # pragma: no cover - compiled
+    """A slice's MSAC share from its events ``hs[lo:hi]``: each event's squared pixel distance to the
+    projected line, truncated at ``thr2``, an event behind the camera (its point on the line) an
+    outlier; the slice is an inlier when more than ``half`` of its events are. Returns ``(share,
+    inlier)``: the truncated sum for an inlier slice, ``thr2`` per event otherwise."""
+    a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
+    a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
+    a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
+    l0 = R[0, 0] * m[0] + R[0, 1] * m[1] + R[0, 2] * m[2] + t[1] * a2 - t[2] * a1
+    l1 = R[1, 0] * m[0] + R[1, 1] * m[1] + R[1, 2] * m[2] + t[2] * a0 - t[0] * a2
+    l2 = R[2, 0] * m[0] + R[2, 1] * m[1] + R[2, 2] * m[2] + t[0] * a1 - t[1] * a0
+    rho2 = l0 * l0 + l1 * l1
+    k = hi - lo
+    if not rho2 > 0.0:
+        return thr2 * k, False
+    sc = np.sqrt(f2 / rho2)
+    g0, g1, g2 = l0 * sc, l1 * sc, l2 * sc
+    c0 = a1 * l2 - a2 * l1
+    c1 = a2 * l0 - a0 * l2
+    c2 = a0 * l1 - a1 * l0
+    tot = 0.0
+    n_ok = 0
+    for e in range(lo, hi):
+        num = hs[e, 0] * g0 + hs[e, 1] * g1 + hs[e, 2] * g2
+        q = num * num
+        if q < thr2 and hs[e, 0] * c0 + hs[e, 1] * c1 + hs[e, 2] * c2 > 0.0:
+            tot += q
+            n_ok += 1
+        else:
+            tot += thr2
+    if n_ok > half * k:
+        return tot, True
+    return thr2 * k, False
+
+
+@jit
+def event_score(D, Mo, sl, hs, off, R, t, thr2, f2, half, inl):  # pragma: no cover - compiled
+    """MSAC score over events of one pose (:func:`_slice_events_score` per slice; events grouped by
+    slice: ``hs[off[s]:off[s + 1]]``), the slice inlier mask ``inl`` (S,, filled) and the inlier count."""
+    total = 0.0
+    n_in = 0
+    for s in range(sl.shape[0]):
+        sh, ok = _slice_events_score(R, t, D[sl[s]], Mo[sl[s]], hs, off[s], off[s + 1], f2, thr2, half)
+        inl[s] = ok and off[s + 1] > off[s]
+        total += sh
+        n_in += inl[s]
+    return total, n_in
+
+
+@jit
+def event_scores(D, Mo, sl, hs, off, Rs, ts, thr2, f2, half):  # pragma: no cover - compiled
+    """:func:`event_score` of every candidate ``Rs`` (K, 3, 3), ``ts`` (K, 3): scores (K,), inlier counts (K,)."""
+    K = Rs.shape[0]
+    out = np.empty(K)
+    n_in = np.zeros(K, np.int64)
+    inl = np.empty(sl.shape[0], dtype=np.bool_)
+    for k in range(K):
+        out[k], n_in[k] = event_score(D, Mo, sl, hs, off, Rs[k], ts[k], thr2, f2, half, inl)
+    return out, n_in

@@ -3,10 +3,10 @@
 Data units are slices (one line at one instant); a minimal sample is 3 slices of 3 distinct lines,
 solved by :func:`~eventgeom.solvers._numba.abs_pol.p3l_rotations` (the orthogonality of the three
 slices as one degree-8 polynomial) with a translation from the sample's events. Candidates are scored
-by the events' squared distance to their projected line in pixels (normalised distance times
-``focal``), summed per slice exactly from its event scatter; a slice is an inlier when its events' RMS
-distance is below the threshold and it sees its line in front of the camera. Local optimisation:
-Gauss-Newton on the inlier slices' event distances (pixels).
+by every event's distance to its projected line in pixels (normalised distance times ``focal``),
+truncated at the threshold (MSAC), events behind the camera counting as outliers; a slice is an inlier
+when most of its events are. Local optimisation: Gauss-Newton on the inlier slices' event distances
+(each slice's summed exactly from its event scatter).
 Conventions: ``X_c = R X_w + t``; bearings ``(x, y, 1)``. Measurements: ``notes/robust.md``.
 """
 
@@ -59,7 +59,7 @@ class PoseEstimator:
     obs : Observations
         One instant (slices of one window).
     threshold_px : float
-        Inlier threshold of a slice's RMS event distance to its projected line (pixels).
+        Inlier threshold of an event's distance to its projected line (pixels).
     focal : float
         Focal length (pixels) turning normalised distances into pixels.
     """
@@ -74,7 +74,10 @@ class PoseEstimator:
         _, _, _, G, W, resid, dof = pol_slice_arrays(lines.d, lines.m, obs.slice_line, obs.slice_normal,
                                                       obs.event_slice, obs.event_bearing, np.arange(S), False)[:7]
         self.G, self.W, self.fit_resid, self.fit_dof = G, W, resid, dof
-        self.cnt, self.hbar = _kernels.slice_means(obs.event_slice, obs.event_bearing, S)
+        self.cnt, _ = _kernels.slice_means(obs.event_slice, obs.event_bearing, S)
+        order = np.argsort(obs.event_slice, kind="stable")  # events grouped by slice
+        self.hs = np.ascontiguousarray(obs.event_bearing[order], dtype=float)
+        self.off = np.concatenate([[0], np.cumsum(self.cnt.astype(np.int64))])
         self.D = np.ascontiguousarray(lines.d, dtype=float)
         self.Mo = np.ascontiguousarray(lines.m, dtype=float)
         self.N = np.ascontiguousarray(obs.slice_normal, dtype=float)
@@ -124,9 +127,9 @@ class PoseEstimator:
                                           np.ascontiguousarray(samples, dtype=np.int64))
 
     def score_models(self, models: tuple[Array, Array]) -> tuple[Array, NDArray[np.int64]]:
-        return _kernels.slice_scores(self.D, self.Mo, self.sl, self.G, self.hbar, self.cnt,
+        return _kernels.event_scores(self.D, self.Mo, self.sl, self.hs, self.off,
                                      np.ascontiguousarray(models[0]), np.ascontiguousarray(models[1]),
-                                     self.thr2, self.f2)
+                                     self.thr2, self.f2, 0.5)
 
     def search_batch(self, rng: np.random.Generator, n: int, best_score: float
                      ) -> tuple[tuple[Array, Array] | None, float, int, int, int, int]:
@@ -141,8 +144,8 @@ class PoseEstimator:
         for _ in range(20):  # redraws of triples repeating a line: a few rounds suffice
             u = rng.random((2 * (n - drawn) + 8, 3))
             R, t, sc, n_in, dr, sk, tr, _ = _kernels.pose_search(
-                u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.W, self.hbar, self.cnt,
-                self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, SCREEN,
+                u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.W, self.hs, self.off, self.cnt,
+                self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, 0.5, SCREEN,
                 min(best_score, best_s))
             drawn, skipped, tried = drawn + dr, skipped + sk, tried + tr
             if sc < best_s:
@@ -151,20 +154,21 @@ class PoseEstimator:
                 break
         return best, best_s, best_n, n, skipped + (n - drawn), tried
 
-    def event_inliers(self, model: tuple[Array, Array]) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    def event_inliers(self, model: tuple[Array, Array], slices: NDArray[np.bool_] | None = None
+                      ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
         """Squared pixel residuals (E,), event inlier mask (E,) (within the threshold, in front, of an
-        inlier slice) and slice inlier mask (S,)."""
+        inlier slice) and slice inlier mask (S,) (``slices`` when given, else from :meth:`score_model`)."""
         r2, front = _kernels.event_residuals(*self._args, np.ascontiguousarray(model[0]),
                                              np.ascontiguousarray(model[1]), self.f2)
-        sl = self.score_model(model)[1]
+        sl = self.score_model(model)[1] if slices is None else slices
         ev = front & (r2 < self.thr2) & sl[self.obs.event_slice]
         return r2, ev, sl
 
     def score_model(self, model: tuple[Array, Array]) -> tuple[float, NDArray[np.bool_]]:
         inl = np.zeros(self.num_data, bool)
-        s, _ = _kernels.slice_score(self.D, self.Mo, self.sl, self.G, self.hbar, self.cnt,
+        s, _ = _kernels.event_score(self.D, self.Mo, self.sl, self.hs, self.off,
                                     np.ascontiguousarray(model[0], dtype=float),
-                                    np.ascontiguousarray(model[1], dtype=float), self.thr2, self.f2, inl)
+                                    np.ascontiguousarray(model[1], dtype=float), self.thr2, self.f2, 0.5, inl)
         return float(s), inl
 
     def refine_model(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> tuple[Array, Array]:
@@ -204,7 +208,8 @@ class PoseEstimator:
         else:
             cov = s2 * (V / w) @ V.T
             rb = float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
-            Jc = -R.T @ np.concatenate([np.cross(np.eye(3), t), np.eye(3)], axis=1)
+            tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])  # rows e_i x t
+            Jc = -R.T @ np.concatenate([tx, np.eye(3)], axis=1)
             tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(Jc @ cov @ Jc.T)[-1], 0.0)))
         if not rb <= ROTATION_BOUND_DEG:
             reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
@@ -280,7 +285,7 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
 
     if out.model is None:
         return none("no sample gave a pose with 3 inlier slices in front of the camera")
-    r2, ev, sl = est.event_inliers(out.model)
+    r2, ev, sl = est.event_inliers(out.model, out.inliers)
     n_in = int(np.count_nonzero(sl))
     need = max(opt.min_inliers, math.ceil(opt.min_inlier_fraction * S))
     n_lines = int(np.unique(obs.slice_line[sl]).size)

@@ -16,7 +16,6 @@ from numpy.typing import NDArray
 
 from ..lines import Lines3D
 from ..observations import Observations
-from ._numba.abs_pol import p3l_rotations_batch
 from ._abs_pol import (
     IMAG_TOL,
     ORTH_WEIGHT,
@@ -28,6 +27,7 @@ from ._abs_pol import (
     _sigma2,
     _slice_arrays,
 )
+from ._numba.abs_pol import p3l_rotations_batch
 
 __all__ = ["abs_pol_batch", "abs_pol_minimal_batch", "abs_pol_minimal_rotations", "stack_problems"]
 
