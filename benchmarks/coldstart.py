@@ -6,7 +6,8 @@ maps of ``--sizes`` segments, ``--trials`` each. Success: found within 1 deg and
 (2 cm at 1 m). Then events of one map given with another map, and clutter alone (``--wrong`` trials
 per size and kind): never found. Prints per (kind, size): right / found / wrong, median and 90th
 percentile wall time and CPU time per attempt, median line triples tried and the CPU time of the
-search and verification per triple tried (an upper bound of the search's own cost per triple); the search's budget is ``--budget`` seconds of wall time, or of CPU time with ``--cpu-clock``
+search and verification per triple tried (an upper bound of the search's own cost per triple); the
+search's budget is ``--budget`` seconds of wall time, or of CPU time with ``--cpu-clock``
 (wall time on a shared machine is inflated by the other jobs: both are printed). No peer: PoseLib and
 OpenCV have no correspondence-free line pose; the per-triple cost is beside ``abs_pol_minimal_batch``'s
 per-sample cost measured in the same run. Targets: >= 95 % right, <= 200 ms, 0 wrong.
@@ -76,8 +77,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{wdf.detected_explained.max():.2f}, coverage {wdf.coverage.max():.2f}")
         if args.out:
             wdf.to_csv(args.out.replace(".csv", "_wrong.csv"), index=False)
-    print(f"peer for the hypothesis cost: abs_pol_minimal_batch {1e6 * _minimal_solver_cost(np.random.default_rng(1)):.1f}"
-          f" us CPU per sample (B = 320), same run")
+    cost = 1e6 * _minimal_solver_cost(np.random.default_rng(1))
+    print(f"peer for the hypothesis cost: abs_pol_minimal_batch {cost:.1f} us CPU per sample (B = 320), same run")
     return 0
 
 

@@ -128,3 +128,21 @@ def test_bad_input():
     assert r.found
     rot, _, rel = pose_errors(Pose(r.pose.R, r.pose.t / 1000.0), truth, m)
     assert rot <= 1.0 and rel <= 0.02, (rot, rel)
+
+
+def test_prior_pose_near_the_truth_is_refined_and_a_wrong_one_is_not_trusted():
+    from eventgeom.geometry import so3_exp
+    w = coldstart_window(21, 30, "3d")
+    truth = w.trajectory.pose_at(0.5 * (w.events.t[0] + w.events.t[-1]))
+    rng = np.random.default_rng(0)
+    Q = so3_exp(np.radians(2.0) * rng.normal(size=3) / np.sqrt(3))
+    near = Pose(Q @ truth.R, Q @ truth.t + 0.02 * rng.normal(size=3))
+    r = cold_start(w.events, w.camera, w.line_map, prior_pose=near, options=ColdStartOptions(time_budget=1e-3))
+    assert r.found and r.triples == 0  # from the prior alone, no search
+    rot, _, rel = pose_errors(r.pose, w.trajectory.pose_at(r.t0), w.line_map)
+    assert rot <= 1.0 and rel <= 0.02, (rot, rel)
+    far = Pose(so3_exp(np.array([0.0, np.pi / 2, 0.0])) @ truth.R, truth.t)
+    r = cold_start(w.events, w.camera, w.line_map, prior_pose=far, options=ColdStartOptions(time_budget=1e-3))
+    assert not r.found or pose_errors(r.pose, w.trajectory.pose_at(r.t0), w.line_map)[0] <= 1.0
+    with pytest.raises(ValueError, match="prior_pose"):
+        cold_start(w.events, w.camera, w.line_map, prior_pose=np.eye(4))

@@ -88,8 +88,8 @@ def coldstart_trials(n: int, map_sizes: Any = (10, 20, 30, 50), kinds: Any = ("3
 
     Columns: ``kind, n_lines, seed, found, right, wrong, rot_deg, pos_rel, time_ms, cpu_ms,
     search_cpu_ms, detections, triples, hypotheses, verified, n_events, explained,
-    detected_explained, lines_matched, coverage, reason``. ``fast`` caps ``n`` at 3. The first call in a process loads the compiled kernels (not
-    counted: one untimed warm-up trial runs first).
+    detected_explained, lines_matched, coverage, reason``. ``fast`` caps ``n`` at 3. The first call
+    in a process loads the compiled kernels (not counted: one untimed warm-up trial runs first).
     """
     import pandas as pd
 

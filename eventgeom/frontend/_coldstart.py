@@ -60,7 +60,7 @@ class ColdStartOptions:
         agree within ``match_angle_deg``.
     min_match_fraction : float
         A hypothesis is verified on raw events when it places at least
-        ``max(4, ceil(min_match_fraction * detections))`` detections on map segments.
+        ``max(5, ceil(min_match_fraction * detections))`` detections on map segments.
     verify_px : float
         An event is explained by a pose when it is within this distance of a projected segment.
     refine_trigger : float
@@ -121,14 +121,15 @@ class ColdStartOptions:
         if not self.refine_gates_px or any(not (np.isfinite(g) and g > 0) for g in self.refine_gates_px):
             raise ValueError(f"ColdStartOptions.refine_gates_px must be positive gates, found {self.refine_gates_px!r}")
         if int(self.max_extra_passes) != self.max_extra_passes or self.max_extra_passes < 0:
-            raise ValueError(f"ColdStartOptions.max_extra_passes must be an integer >= 0, found {self.max_extra_passes!r}")
+            raise ValueError(f"ColdStartOptions.max_extra_passes must be an integer >= 0, found "
+                             f"{self.max_extra_passes!r}")
         for name in ("max_window", "band_px", "min_length_px", "max_gap_px", "ext_tol_px", "match_px",
                      "match_angle_deg", "verify_px", "time_budget", "near"):
             val = getattr(self, name)
             if not (np.isfinite(val) and val > 0):
                 raise ValueError(f"ColdStartOptions.{name} must be finite and > 0, found {val!r}")
-        for name in ("target_events", "max_events", "min_support", "max_detections", "anchor_pool", "max_anchor_triples",
-                     "min_lines", "min_line_events"):
+        for name in ("target_events", "max_events", "min_support", "max_detections", "anchor_pool",
+                     "max_anchor_triples", "min_lines", "min_line_events"):
             val = getattr(self, name)
             if int(val) != val or val < 1:
                 raise ValueError(f"ColdStartOptions.{name} must be an integer >= 1, found {val!r}")
@@ -255,7 +256,8 @@ def _line_triples(line_map: LineMap) -> NDArray[np.int64]:
     d = line_map.lines.d / np.linalg.norm(line_map.lines.d, axis=1, keepdims=True)
     cosang = np.abs(d @ d.T)
     lim = np.cos(np.radians(3.0))
-    ok = (cosang[tri[:, 0], tri[:, 1]] < lim) & (cosang[tri[:, 0], tri[:, 2]] < lim) & (cosang[tri[:, 1], tri[:, 2]] < lim)
+    ok = ((cosang[tri[:, 0], tri[:, 1]] < lim) & (cosang[tri[:, 0], tri[:, 2]] < lim)
+          & (cosang[tri[:, 1], tri[:, 2]] < lim))
     return np.ascontiguousarray(tri[ok])
 
 
@@ -321,7 +323,7 @@ def _fail(reason: str, t0: float, start: float, **kw: Any) -> ColdStartResult:
 
 def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
                rng: np.random.Generator | None = None, options: ColdStartOptions | None = None,
-               return_candidates: bool = False) -> ColdStartResult:
+               prior_pose: Pose | None = None, return_candidates: bool = False) -> ColdStartResult:
     """The pose of the camera from raw events and a line map, without a prior pose.
 
     Parameters
@@ -336,6 +338,9 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     rng : numpy.random.Generator, optional
         For the subset of events scored per pose (default a fixed seed).
     options : ColdStartOptions, optional
+    prior_pose : Pose, optional
+        A pose near the truth (e.g. the last one before a blackout), tried first: refined on the
+        window's events and verified like a hypothesis (the search runs if it fails).
     return_candidates : bool
         Keep the statistics of every hypothesis verified on raw events in
         ``detail["candidates"]`` (rows: explained, explained of the detected, lines, coverage, matched
@@ -362,6 +367,8 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         raise ValueError(f"options must be ColdStartOptions, found {type(opt).__name__}")
     if not isinstance(line_map, LineMap):
         raise ValueError(f"line_map must be a LineMap, found {type(line_map).__name__}")
+    if prior_pose is not None and not isinstance(prior_pose, Pose):
+        raise ValueError(f"prior_pose must be a Pose or None, found {type(prior_pose).__name__}")
     if len(line_map) < 3:
         raise DegenerateError(f"line_map must hold >= 3 segments for a pose, found {len(line_map)}")
     tab = pixel_table(camera)  # computed once per camera, cached
@@ -407,7 +414,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     nrm = lines2d @ Kc  # (K' l)' : the plane normals in normalised coordinates
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     anchors = _anchor_triples(nrm, ends, sup, opt)
-    if not anchors:
+    if not anchors and prior_pose is None:
         return _fail(f"no well-conditioned triple among the {D} detected segments (concurrent or parallel)", t0,
                      start, **base)
     # map side
@@ -423,7 +430,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     su, sv = np.ascontiguousarray(u[sub]), np.ascontiguousarray(v[sub])
     s_det = np.ascontiguousarray(label[sub] >= 0)
     occ = _occupancy(u, v, tab, origin, shape, opt.verify_px)
-    need = max(4, int(np.ceil(opt.min_match_fraction * D)))
+    need = max(5, int(np.ceil(opt.min_match_fraction * D)))
     cap = 64
     out_R = np.empty((cap, 3, 3))
     out_t = np.empty((cap, 3))
@@ -448,6 +455,9 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
                                n_ver, time.perf_counter() - start, base["n_events"], base["window"], float(st[1]),
                                base["detail"])
 
+    def check(p: Pose) -> float:  # fraction of the events on detected segments explained by p
+        return float(_verify(K, su, sv, s_det, p.R[None], p.t[None], P, Q, Kp, origin, occ, opt)[0, 1])
+
     def note(st: Array, pose: Pose, matched: int) -> None:
         nonlocal best
         if return_candidates:
@@ -456,13 +466,24 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         if st[1] > best[1]:
             best = st
 
+    if prior_pose is not None:
+        tv = time.perf_counter()
+        ref = _refine(ev, camera, line_map, prior_pose, t0, opt, scale, check)
+        n_ver += 1
+        if ref is not None:
+            st = _verify(K, su, sv, s_det, ref[0].R[None], ref[0].t[None], P, Q, Kp, origin, occ, opt)[0]
+            note(st, ref[0], -1)
+            if _accepted(st, opt):
+                timing["verify"] += time.perf_counter() - tv
+                return finish(True, ref[0], ref[1], st, "")
+        timing["verify"] += time.perf_counter() - tv
     for anc in anchors:
         a = np.array(anc, np.int64)
         Cn = _frame_to(nrm[a[0]], 2)
         Ninv = np.linalg.inv(nrm[a])
         q = 0
         while q < len(triples) and now() <= deadline:
-            stop = min(len(triples), q + 4096)  # chunks: the deadline is checked between them
+            stop = min(len(triples), q + 1024)  # chunks: the deadline is checked between them
             q_next, kept, tried = K.search_triples(triples[:stop], q, Wl, Dn, P, Q, Cn, nrm, Ninv, a, ends, sup, Kp,
                                                    float(opt.near), float(opt.ext_tol_px), float(opt.match_px),
                                                    cos_tol, grid, harm_inv, need, need, 1, out_R, out_t, out_m,
@@ -478,8 +499,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
             n_ver += 1
             note(st, hyp, int(out_m[0]))
             if st[1] >= opt.refine_trigger:
-                ref = _refine(ev, camera, line_map, hyp, t0, opt, scale,
-                              lambda p: _verify(K, su, sv, s_det, p.R[None], p.t[None], P, Q, Kp, origin, occ, opt)[0, 1])
+                ref = _refine(ev, camera, line_map, hyp, t0, opt, scale, check)
                 if ref is not None:
                     pose, vel = ref
                     st2 = _verify(K, su, sv, s_det, pose.R[None], pose.t[None], P, Q, Kp, origin, occ, opt)[0]
@@ -490,9 +510,9 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
             timing["verify"] += time.perf_counter() - tv
         if now() > deadline:
             break
-    over = now() > deadline
+    stop = f"time budget of {opt.time_budget} s spent" if now() > deadline else "all triples tried"
     return finish(False, None, None, best, (
-        f"no hypothesis passed the verification ({'time budget of ' + str(opt.time_budget) + ' s spent' if over else 'all triples tried'}; "
+        f"no hypothesis passed the verification ({stop}; "
         f"{n_tri} line triples over {len(anchors)} anchor triple(s), {n_ver} verified on raw events, best: "
         f"{best[0]:.2f} of the events explained ({best[1]:.2f} of those on detected segments), {int(best[2])} "
         f"lines, coverage {best[3]:.2f})"))

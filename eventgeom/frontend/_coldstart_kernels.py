@@ -261,13 +261,13 @@ def _bilinear(n, d, A):  # pragma: no cover - compiled
 
 
 @jit
-def _bracket_root(coef, lo, hi, flo):  # pragma: no cover - compiled
-    """The root of the trigonometric polynomial in [lo, hi] (f(lo) = flo and f(hi) of opposite signs):
-    Newton steps kept inside the bracket, bisection otherwise."""
-    al = 0.5 * (lo + hi)
+def _bracket_root(coef, lo, hi, flo, fhi):  # pragma: no cover - compiled
+    """The root of the trigonometric polynomial in [lo, hi] (f(lo) = flo and f(hi) = fhi of opposite
+    signs): from the secant point, Newton steps kept inside the bracket, bisection otherwise."""
+    al = lo + (hi - lo) * flo / (flo - fhi)
     for _ in range(40):
         f, df = _trig_eval(coef, np.cos(al), np.sin(al))
-        if abs(f) < 1e-15 or hi - lo < 1e-13:
+        if abs(f) < 1e-13 or hi - lo < 1e-13:
             break
         if (f > 0.0) == (flo > 0.0):
             lo, flo = al, f
@@ -297,7 +297,7 @@ def _trig_roots(coef, grid_cs, fg, dfg, roots):  # pragma: no cover - compiled
         hi = lo + step
         if (fg[g] > 0.0) != (fg[g2] > 0.0):
             if nr < roots.shape[0]:
-                roots[nr] = _bracket_root(coef, lo, hi, fg[g])
+                roots[nr] = _bracket_root(coef, lo, hi, fg[g], fg[g2])
                 nr += 1
         elif ((dfg[g] > 0.0) != (dfg[g2] > 0.0) and (dfg[g] > 0.0) != (fg[g] > 0.0)
               and abs(fg[g]) < abs(dfg[g]) * step and abs(fg[g2]) < abs(dfg[g2]) * step):
@@ -314,8 +314,8 @@ def _trig_roots(coef, grid_cs, fg, dfg, roots):  # pragma: no cover - compiled
             c = 0.5 * (a + b)
             fc = _trig_eval(coef, np.cos(c), np.sin(c))[0]
             if (fc > 0.0) != (fg[g] > 0.0) and nr + 1 < roots.shape[0]:
-                roots[nr] = _bracket_root(coef, lo, c, fg[g])
-                roots[nr + 1] = _bracket_root(coef, c, hi, fc)
+                roots[nr] = _bracket_root(coef, lo, c, fg[g], fc)
+                roots[nr + 1] = _bracket_root(coef, c, hi, fc, fg[g2])
                 nr += 2
     return nr
 
@@ -328,7 +328,8 @@ def search_triples(triples, start, Wl, Dn, P, Q, Cn, nrm, Ninv, anchors, ends, s
 
     Rotation: ``R = Cn' Rz(a) Rx(b) Wl[a]`` (``Cn nrm[anchor 0] = e3``, ``Wl[l] Dn[l] = e1``), ``a`` the
     real roots of a degree-4 trigonometric polynomial (sampled at 9 angles, bracketed on ``grid_cs``,
-    close pairs found at extrema, safeguarded Newton), ``b`` from the two other constraints; translation ``t = -Ninv (n_k . R P_k)``.
+    close pairs found at extrema, safeguarded Newton), ``b`` from the two other constraints;
+    translation ``t = -Ninv (n_k . R P_k)``.
     A pose is kept when the three anchor segments are in front and cover their detections, and at
     least ``min_keep`` detections lie on some projected map segment. Stops after ``stop_after`` kept
     poses or at a pose matching ``stop_matches`` detections. Returns (next triple, kept, poses tried).
@@ -358,7 +359,7 @@ def search_triples(triples, start, Wl, Dn, P, Q, Cn, nrm, Ninv, anchors, ends, s
     p4 = np.empty(4)
     c9 = np.cos(2.0 * np.pi * np.arange(N_HARM) / N_HARM)
     s9 = np.sin(2.0 * np.pi * np.arange(N_HARM) / N_HARM)
-    i0, i1, i2 = anchors[0], anchors[1], anchors[2]
+    i1, i2 = anchors[1], anchors[2]
     for k in range(3):
         n2[k] = Cn[k, 0] * nrm[i1, 0] + Cn[k, 1] * nrm[i1, 1] + Cn[k, 2] * nrm[i1, 2]
         n3[k] = Cn[k, 0] * nrm[i2, 0] + Cn[k, 1] * nrm[i2, 1] + Cn[k, 2] * nrm[i2, 2]
