@@ -231,3 +231,23 @@ def test_cli_tracks_a_small_file(tmp_path, capsys):
     bad[bad.index("--init-pose") + 1] = "1 2 3"
     assert main(bad) == 2
     assert "--init-pose" in capsys.readouterr().err
+
+
+def test_evaluation_tables_and_figures():
+    import pandas as pd
+
+    from eventgeom.experiments.tracking import plot_error_vs_speed, plot_tracking_error, summarize
+
+    frames = []
+    for i, (seed, kind, speed) in enumerate([(1, "3d", 300.0), (2, "planar", 300.0)]):
+        df, facts = _run(seed, kind, speed)
+        frames.append(df.assign(run=i, events=facts["events"], events_per_s=facts["events_per_s"],
+                                cpu_s=facts["cpu_s"]))
+    df = pd.concat(frames, ignore_index=True)
+    s = summarize(df)
+    assert list(s["run"]) == [0, 1] and not s["diverged"].any()
+    assert np.all(s["ratio"] < 1.5 + 0.02 / s["floor_median_rot_deg"])
+    assert (s["tracked"] + s["coasting"] + s["lost"] == s["windows"]).all()
+    for fig in (plot_tracking_error(df), plot_error_vs_speed(df, bins=4)):
+        ax = fig.axes[0]
+        assert ax.get_yscale() == "log" and len(ax.lines) >= 2 and "events" in ax.get_title()

@@ -21,6 +21,9 @@ class TrackOptions:
         Windows shorten so that the predicted rotation over one is at most this (deg): the
         constant-velocity model stays within a pixel at high speed and each window holds about the
         same number of events; None: every window is ``window`` long.
+    window_events : int
+        A window is at least long enough to hold this many events (within ``window`` and the
+        acceleration limit): slow motion fires few events.
     accel_angle_deg : float
         Windows also shorten so that a constant angular acceleration (estimated from the measured
         velocities) leaves the constant-velocity model by at most this (deg) over one window.
@@ -52,7 +55,9 @@ class TrackOptions:
         An estimated angular speed above this is implausible.
     angular_accel, linear_accel : float
         Process noise of the constant-velocity prediction: angular (rad/s^2) and linear (map unit/s^2)
-        acceleration standard deviations.
+        acceleration standard deviations; the angular one is raised to ``accel_margin`` times the
+        running estimate of the acceleration.
+    accel_margin : float
     init_sigma_deg, init_sigma_t, init_sigma_omega, init_sigma_v : float
         Standard deviations of a given initial pose (deg, map unit) and velocity (rad/s, map unit/s;
         used when no initial velocity is given, else a tenth of them).
@@ -74,6 +79,7 @@ class TrackOptions:
 
     window: float = 0.005
     window_angle_deg: float | None = 1.0
+    window_events: int = 1500
     accel_angle_deg: float = 0.25
     accel_smoothing: float = 0.3
     min_window: float = 0.0005
@@ -84,11 +90,12 @@ class TrackOptions:
     local_ratio: float = 0.7
     min_lines: int = 4
     min_events: int = 60
-    min_inlier_ratio: float = 0.5
+    min_inlier_ratio: float = 0.9
     max_step_deg: float = 3.0
     max_step_sigma: float = 8.0
     max_speed_deg_s: float = 3000.0
-    angular_accel: float = 1000.0
+    angular_accel: float = 300.0
+    accel_margin: float = 1.5
     linear_accel: float = 5.0
     init_sigma_deg: float = 1.0
     init_sigma_t: float = 0.02
@@ -106,7 +113,7 @@ class TrackOptions:
             v = getattr(self, f.name)
             if (f.name == "window_angle_deg" and v is None) or f.name == "prior":
                 continue
-            if f.name in ("min_lines", "min_events", "max_steps"):
+            if f.name in ("min_lines", "min_events", "max_steps", "window_events"):
                 if int(v) != v or v < 1:
                     raise ValueError(f"TrackOptions.{f.name} must be an integer >= 1, found {v!r}")
                 continue

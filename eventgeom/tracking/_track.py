@@ -344,7 +344,11 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
         w = opt.window
         if state is not None and opt.window_angle_deg is not None:
             speed = float(np.degrees(np.linalg.norm(state[1].omega)))
-            w = min(w, opt.window_angle_deg / max(speed, 1e-9))
+            w = opt.window_angle_deg / max(speed, 1e-9)
+            j = min(i0 + opt.window_events, len(events)) - 1  # long enough for window_events events
+            if j >= i0:
+                w = max(w, float(events.t[j]) - a)
+            w = min(w, opt.window)
             if accel > 0:  # the constant-velocity model leaves the motion by ~accel w^2 / 2
                 w = min(w, math.sqrt(2.0 * math.radians(opt.accel_angle_deg) / accel))
             w = max(opt.min_window, w)
@@ -382,7 +386,8 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
                     break
                 continue
         pose, vel, cov, ts = state
-        pose_p, vel_p, cov_p = predict(pose, vel, cov, c - ts, opt.angular_accel, opt.linear_accel)
+        qa = max(opt.angular_accel, opt.accel_margin * accel)
+        pose_p, vel_p, cov_p = predict(pose, vel, cov, c - ts, qa, opt.linear_accel)
         m = tr.measure(ev, pose_p, vel_p, cov_p, c)
         row.update(n_used=m.n_used, n_lines=m.n_lines, ratio=m.inlier_ratio, rms=m.rms_px, sigma=m.sigma_px)
         if m.line_ids is not None:
