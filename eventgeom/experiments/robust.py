@@ -134,8 +134,9 @@ def outlier_figure(df: Any) -> Figure:
         if g.empty:
             continue
         x = 100 * g["frac"].to_numpy()
-        axs[0].errorbar(x, g["success_pct"], yerr=[g["success_pct"] - g["ci_lo"], g["ci_hi"] - g["success_pct"]],
-                        color=col, marker="o", capsize=3, label=label)
+        y = g["success_pct"].to_numpy()
+        err = np.clip([y - g["ci_lo"].to_numpy(), g["ci_hi"].to_numpy() - y], 0.0, None)  # rounding at 0 / 100 %
+        axs[0].errorbar(x, y, yerr=err, color=col, marker="o", capsize=3, label=label)
         axs[1].plot(x, g["med_rot_deg"], color=col, marker="o", label=label)
         axs[2].plot(x, g["cpu_ms"], color=col, marker="o", label=label)
     axs[0].set(xlabel="wrong slices [%]", ylabel="success (<= 1 deg, <= 2 %) [%]")
