@@ -130,7 +130,10 @@ def test_info_fields_and_noise_estimate():
     assert info.reliable and info.reasons == ()
     assert info.detail["front"] == 1.0
     _, _, info2 = refine_pose_velocity(L, o, p, v, focal=FOCAL, sigma_px=2.0, return_info=True)
-    assert np.allclose(info2.detail["covariance"], C * (2.0 / info.detail["sigma_px"]) ** 2, rtol=1e-9, atol=0)
+    # the same J'J scaled by the given noise; LM restarted at the optimum moves it by ~1e-10 relative, which
+    # changes the smallest entries of J'J at the 1e-8 level: compare relative to the matrix's scale
+    want = C * (2.0 / info.detail["sigma_px"]) ** 2
+    assert np.allclose(info2.detail["covariance"], want, rtol=1e-6, atol=1e-9 * np.abs(want).max())
 
 
 def test_bad_input():
