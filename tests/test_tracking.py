@@ -120,10 +120,11 @@ def test_blackout_windows_are_flagged_then_tracking_resumes():
     ev = s.events.select(keep)
     res = track(ev, CAMERA, m, initial_pose=tr.pose_at(t0), initial_velocity=tr.velocity_at(t0, smoothing=SMOOTHING),
                 t_start=t0, options=TrackOptions(lost_after=0.05))
-    gap = (res.times > t0 + 0.041) & (res.times < t0 + 0.059)
+    gap = res.n_events == 0
     assert gap.any() and all(st.split(":")[0] in ("coasting", "lost") and "events" in st
                              for st, g in zip(res.status, gap) if g)
     assert not res.measured[gap].any() and res.kinds[gap][0] == "coasting"
+    assert np.all((res.window_start[gap] >= t0 + 0.04 - 1e-9) & (res.window_end[gap] <= t0 + 0.06 + 1e-9))
     after = res.times > t0 + 0.07
     assert res.measured[after].mean() > 0.9
     Rt, _ = tr.poses_at(np.minimum(res.times[after], tr.time_range[1]))

@@ -18,7 +18,8 @@ class TrackOptions:
     window : float
         Longest tracking window (s); one pose and velocity per window, at its middle.
     window_angle_deg : float or None
-        Windows shorten so that the predicted rotation over one is at most this (deg): the
+        Windows shorten so that the predicted rotation over one is at most this (deg; at the predicted
+        speed plus its standard deviation): the
         constant-velocity model stays within a pixel at high speed and each window holds about the
         same number of events; None: every window is ``window`` long.
     window_events : int
@@ -99,7 +100,7 @@ class TrackOptions:
     linear_accel: float = 5.0
     init_sigma_deg: float = 1.0
     init_sigma_t: float = 0.02
-    init_sigma_omega: float = 2.0
+    init_sigma_omega: float = 5.0
     init_sigma_v: float = 0.2
     lost_after: float = 0.03
     max_coast_sigma_deg: float = 3.0

@@ -343,7 +343,8 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
     while True:
         w = opt.window
         if state is not None and opt.window_angle_deg is not None:
-            speed = float(np.degrees(np.linalg.norm(state[1].omega)))
+            sd = math.sqrt(max(float(np.linalg.eigvalsh(state[2][6:9, 6:9])[-1]), 0.0))
+            speed = float(np.degrees(np.linalg.norm(state[1].omega) + sd))  # an unknown speed shortens too
             w = opt.window_angle_deg / max(speed, 1e-9)
             j = min(i0 + opt.window_events, len(events)) - 1  # long enough for window_events events
             if j >= i0:
