@@ -2,7 +2,7 @@
 no divergence, errors near the per-window floor; the prediction's covariance; TUM through evo; bad
 input; re-initialisation; the command line on a small file written here."""
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -16,12 +16,12 @@ from eventgeom.tracking import Track, TrackOptions, predict, track
 from eventgeom.tracking._track import _cold_start_fn
 
 
-@lru_cache(maxsize=None)
+@cache
 def _run(seed, kind, speed, duration=0.15, floor=True):
     return track_run(seed, kind, duration, speed, floor=floor)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _sim(seed, kind="3d", speed=300.0, duration=0.1):
     return simulate_run(seed, kind, duration, speed)
 

@@ -24,7 +24,7 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..frontend import Association, build_observations
 from ..frontend._associate import STATUS_ASSIGNED, STATUS_CLUTTER
-from ..geometry import Pose, so3_log
+from ..geometry import so3_log
 from ..linemap import LineMap
 from ..simulate import EventStream, event_stream, random_line_map, random_trajectory
 from ..tracking import Track, TrackOptions, track

@@ -159,9 +159,11 @@ class Track:
         with np.errstate(invalid="ignore"):
             bound = np.array([np.degrees(3 * np.sqrt(np.linalg.eigvalsh(c)[-1])) if np.all(np.isfinite(c))
                               else np.nan for c in cov])
-        d: dict[str, Any] = {"time": self.times, "window_start": self.window_start, "window_end": self.window_end, "status": list(self.status), "kind": self.kinds,
-                             "method": list(self.method), "n_events": self.n_events, "n_used": self.n_used,
-                             "n_lines": self.n_lines, "inlier_ratio": self.inlier_ratio, "rms_px": self.rms_px, "pred_sigma_px": self.pred_sigma_px, "elapsed_s": self.elapsed_s,
+        d: dict[str, Any] = {"time": self.times, "window_start": self.window_start, "window_end": self.window_end,
+                             "status": list(self.status), "kind": self.kinds, "method": list(self.method),
+                             "n_events": self.n_events, "n_used": self.n_used, "n_lines": self.n_lines,
+                             "inlier_ratio": self.inlier_ratio, "rms_px": self.rms_px,
+                             "pred_sigma_px": self.pred_sigma_px, "elapsed_s": self.elapsed_s,
                              "rotation_bound_deg": bound}
         for name, a in (("rv", rv), ("t", self.t), ("omega", self.omega), ("v", self.v)):
             for i, ax in enumerate("xyz"):

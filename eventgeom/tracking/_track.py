@@ -24,7 +24,6 @@ from ..frontend import process_window, project_segments
 from ..geometry import Pose, Velocity, skew, so3_exp, so3_log
 from ..io import EventArray
 from ..linemap import LineMap
-from ..lines import Lines3D
 from ..observations import Observations
 from ..robust import estimate_pose
 from ._options import TrackOptions
@@ -422,6 +421,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
     def col(key: str, dtype: Any = float) -> Any:
         return np.array([r[key] for r in rows], dtype=dtype)
 
-    return Track(col("time"), col("a"), col("b"), col("R"), col("t"), col("omega"), col("v"), col("cov"), col("n_events", np.int64),
-                 col("n_used", np.int64), col("n_lines", np.int64), col("ratio"), col("rms"), col("sigma"), col("elapsed"),
-                 tuple(r["status"] for r in rows), tuple(r["method"] for r in rows), tuple(r["ids"] for r in rows))
+    return Track(col("time"), col("a"), col("b"), col("R"), col("t"), col("omega"), col("v"), col("cov"),
+                 col("n_events", np.int64), col("n_used", np.int64), col("n_lines", np.int64), col("ratio"),
+                 col("rms"), col("sigma"), col("elapsed"), tuple(r["status"] for r in rows),
+                 tuple(r["method"] for r in rows), tuple(r["ids"] for r in rows))
