@@ -27,7 +27,9 @@ _COLOURS = {"abs_lin": "tab:blue", "abs_pol": "tab:orange", "refined": "tab:gree
 
 
 def _used(run: PoseRun, m: int) -> str:
-    return f"{np.median(run.lines[m]):.0f} lines, {np.median(run.events[m]):.0f} events per window (median)"
+    ok = run.ok[m] if run.ok[m].any() else np.ones(run.t0.size, bool)
+    return (f"{np.median(run.lines[m, ok]):.0f} lines, {np.median(run.events[m, ok]):.0f} events per window with a "
+            "pose (median)")
 
 
 def fig_events_at_estimate(rec: EcdRecording, wmap: WallMap, run: PoseRun, method: str = "refined",
@@ -146,7 +148,8 @@ def fig_window_sizes(runs: list[PoseRun]) -> Any:
         if match:
             r = match[0]
             m = r.method_index("refined") if "refined" in r.methods else 0
-            labels.append(f"{w:g} ms\n{np.median(r.lines[m]):.0f} L / {np.median(r.events[m]):.0f} ev")
+            ok = r.ok[m] if r.ok[m].any() else np.ones(r.t0.size, bool)
+            labels.append(f"{w:g} ms\n{np.median(r.lines[m, ok]):.0f} L / {np.median(r.events[m, ok]):.0f} ev")
         else:
             labels.append(f"{w:g} ms")
     for a, yl in zip(ax, ("median rotation error (deg)", "median camera-centre error (cm)")):

@@ -148,7 +148,7 @@ class PoseRun:
 
     def summary(self) -> list[dict[str, Any]]:
         """One row per method: medians and 90th percentiles of the kept estimates, medians of the reliable
-        ones, counts (windows, kept, reliable, mirrors), median lines and events used per window."""
+        ones, counts (windows, kept, reliable, mirrors), median lines and events used per window with a pose."""
         rows = []
         for m, name in enumerate(self.methods):
             ok = self.ok[m]
@@ -161,8 +161,8 @@ class PoseRun:
                 med_rot_deg=_q(r, 50), p90_rot_deg=_q(r, 90), med_centre_cm=_q(c, 50), p90_centre_cm=_q(c, 90),
                 max_rot_deg=_q(r, 100), med_rot_deg_reliable=_q(self.rot_deg[m, self.reliable[m]], 50),
                 med_centre_cm_reliable=_q(self.centre_cm[m, self.reliable[m]], 50),
-                med_lines=_q(self.lines[m].astype(float), 50),
-                med_events=_q(self.events[m].astype(float), 50)))
+                med_lines=_q(self.lines[m, ok].astype(float), 50),
+                med_events=_q(self.events[m, ok].astype(float), 50)))
         return rows
 
     def rows(self) -> list[dict[str, Any]]:
