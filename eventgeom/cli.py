@@ -251,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     real_sub = real.add_subparsers(dest="realdata_command", required=True)
     _register("eventgeom.realdata.wallmap", real_sub, "map")
     _register("eventgeom.realdata.render", real_sub, "render")
-    _register("eventgeom.realdata.pipeline", real_sub, "track")
+    _register("eventgeom.realdata.track_cli", real_sub, "track")
     _register("eventgeom.realdata.datasets", sub, "data")
     _register("eventgeom.tracking._cli", sub, "track")
     return parser
