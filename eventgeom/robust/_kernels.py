@@ -255,8 +255,9 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
     orthogonality screen
     ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers without their pixel distances;
     a candidate is dropped as soon as its score (from that lower bound on) reaches
-    ``min(best_score, batch best)``. Returns the batch's best ``R, t, score, n_in`` and the counts ``drawn, skipped,
-    tried`` (candidates scored) and ``screened`` (rejected by the bound)."""
+    ``min(best_score, batch best)``; returns after the first sample whose best beats ``best_score``
+    (the caller optimises it locally and goes on). Returns the best ``R, t, score, n_in`` and the
+    counts ``drawn, skipped, tried`` (candidates scored) and ``screened`` (rejected by the bound)."""
     S = sl.shape[0]
     P = pool.shape[0]
     smp = np.empty(3, dtype=np.int64)
@@ -330,6 +331,8 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
                 best, best_n = sc, n_in
                 best_R[:, :] = R
                 best_t[:] = t
+        if best < best_score:  # a new best overall: back to the caller for its local optimisation
+            break
     return best_R, best_t, best, best_n, drawn, skipped, tried, screened
 
 

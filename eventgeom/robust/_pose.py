@@ -133,9 +133,10 @@ class PoseEstimator:
 
     def search_batch(self, rng: np.random.Generator, n: int, best_score: float
                      ) -> tuple[tuple[Array, Array] | None, float, int, int, int, int]:
-        """``n`` samples drawn, solved and scored in one compiled call (candidates whose lower bound
-        cannot beat ``best_score`` are not scored). Returns the batch's best model (None if no
-        candidate), its score and inlier count, and the samples drawn, skipped and candidates scored."""
+        """Up to ``n`` samples drawn, solved and scored in one compiled call (candidates whose lower
+        bound cannot beat ``best_score`` are not scored), stopping after the first sample that beats
+        ``best_score``. Returns the best model (None if no candidate), its score and inlier count, and
+        the samples drawn, skipped and candidates scored."""
         if self.n_pool_lines < 3:
             return None, math.inf, 0, n, n, 0
         drawn = skipped = tried = 0
@@ -150,9 +151,11 @@ class PoseEstimator:
             drawn, skipped, tried = drawn + dr, skipped + sk, tried + tr
             if sc < best_s:
                 best, best_s, best_n = (R, t), sc, n_in
-            if drawn >= n:
+            if drawn >= n or best_s < best_score:
                 break
-        return best, best_s, best_n, n, skipped + (n - drawn), tried
+        if drawn < n and not best_s < best_score:  # the redraws ran out: count the rest as skipped
+            skipped, drawn = skipped + (n - drawn), n
+        return best, best_s, best_n, drawn, skipped, tried
 
     def event_inliers(self, model: tuple[Array, Array], slices: NDArray[np.bool_] | None = None
                       ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:

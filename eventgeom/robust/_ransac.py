@@ -151,7 +151,8 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
 
     ``prior`` (a model) is scored first. Samples are drawn ``options.batch_size`` at a time and solved
     together (by the estimator's ``search_batch(rng, n, best_score) -> (model, score, n_inliers, drawn,
-    skipped, scored)`` when it has one: draw, solve and score fused, only the batch's best returned);
+    skipped, scored)`` when it has one: draw, solve and score fused, up to the iteration limit or the
+    first sample beating the best so far);
     the best candidate of a batch that beats the best so far is refined on its inliers and re-scored
     (``lo_rounds`` times, while it improves and its inliers change); the iteration count adapts to the
     best inlier count. Returns a :class:`DriverOutput` (model None when no candidate had any inlier).
@@ -192,7 +193,8 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         # the first batch no larger than min_iterations: an easy problem stops after it
         want = min(opt.batch_size if out.iterations else min(opt.batch_size, opt.min_iterations),
                    limit - out.iterations)
-        if search is not None:  # the estimator's fused (compiled) draw, solve and score of one batch
+        if search is not None:  # the estimator's fused (compiled) search: up to the limit or a new best
+            want = limit - out.iterations if out.iterations else want
             model, best, n_best, drawn, skipped, tried = search(gen, want, out.score)
             out.iterations += drawn
             out.models_skipped += skipped
