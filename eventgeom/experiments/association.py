@@ -32,12 +32,15 @@ __all__ = ["CAMERA", "AssociationWindow", "association_window", "score", "associ
 #: The evaluation camera: 640 x 480, f = 500 px, radial distortion.
 CAMERA = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
 T_MID = 100.05  # s: middle of the simulated windows (absolute clock)
-PRED_SD = (np.radians(0.2), 0.003)  # prediction error: rad about the camera centre, map unit
+PRED_SD = (np.radians(0.2), 0.003, 0.2, 0.02)  # prediction error: rad, map unit, rad/s, map unit/s
 
 
 @dataclass(frozen=True)
 class AssociationWindow:
-    """One simulated window: map, events with truth, true and predicted state (pose at ``t0``)."""
+    """One simulated window: map, events with truth, true state and predictions at ``t0``.
+
+    ``predicted`` (pose) with ``covariance`` (6 x 6) and the true velocity; ``predicted_velocity`` with
+    ``covariance12`` (12 x 12, ``(delta, t, omega, v)``) for a tracker-like prediction of both."""
 
     line_map: LineMap
     stream: EventStream
@@ -46,27 +49,30 @@ class AssociationWindow:
     predicted: Pose
     covariance: np.ndarray
     t0: float
+    predicted_velocity: Velocity
+    covariance12: np.ndarray
 
 
 def association_window(seed: int, kind: str = "3d", n_lines: int = 8, *, clutter: float = 0.2, noise: float = 1.0,
                        speed: float = 200.0, duration: float = 0.01) -> AssociationWindow:
     """A seeded map (``"3d"`` / ``"planar"``), a random trajectory peaking at ``speed`` deg/s, the events
     of ``duration`` s about :data:`T_MID` (``noise`` px, ``clutter`` fraction of uniform events), the
-    true pose and velocity (1 ms smoothing) and a prediction drawn from its 6 x 6 covariance
-    (0.2 deg about the camera centre, 3 mm): what a tracker would hand over."""
+    true pose and velocity (1 ms smoothing) and a prediction drawn from its covariance (0.2 deg about
+    the camera centre, 3 mm; for the velocity 0.2 rad/s, 2 cm/s per axis): what a tracker hands over."""
     rng = np.random.default_rng(seed)
     m = random_line_map(rng, n_lines, kind)
     tr = random_trajectory(rng, 0.1, speed, look_at=m, t0=T_MID - 0.05)
     s = event_stream(rng, m, tr, CAMERA, t_start=T_MID - duration / 2, t_end=T_MID + duration / 2,
                      pixel_noise=noise, clutter_fraction=clutter)
     pose, vel = tr.pose_at(T_MID), tr.velocity_at(T_MID, smoothing=1e-3)
-    sd = np.r_[np.full(3, PRED_SD[0]), np.full(3, PRED_SD[1])]
-    J = np.eye(6)
-    J[3:, :3] = -skew(pose.t)  # (delta, t) of a rotation about the camera centre
+    sd = np.repeat(np.asarray(PRED_SD), 3)
+    J = np.eye(12)
+    J[3:6, :3] = -skew(pose.t)  # (delta, t) of a rotation about the camera centre
     cov = J @ np.diag(sd ** 2) @ J.T
-    d = rng.normal(size=6) * sd
+    d = rng.normal(size=12) * sd
     Q = so3_exp(d[:3])
-    return AssociationWindow(m, s, pose, vel, Pose(Q @ pose.R, Q @ pose.t + d[3:]), cov, T_MID)
+    return AssociationWindow(m, s, pose, vel, Pose(Q @ pose.R, Q @ pose.t + d[3:6]), cov[:6, :6].copy(), T_MID,
+                             Velocity(vel.omega + d[6:9], vel.v + d[9:12]), cov)
 
 
 def score(assoc: Association, stream: EventStream) -> dict[str, int]:
@@ -98,8 +104,9 @@ def association_trials(n_seeds: int = 4, fast: bool | None = None, *, kinds: Any
 
     Sweep ``"clutter"`` varies the clutter fraction at 1 px noise; sweep ``"noise"`` the pixel noise
     (px) at 20 % clutter, with ``noise_px = noise`` and ``gate_px = 3 noise`` (a front-end told its
-    sensor's noise). ``prediction`` is ``"true"`` (the true pose and velocity, fixed gates) or
-    ``"perturbed"`` (the prediction of :func:`association_window` with its covariance, two passes).
+    sensor's noise). ``prediction`` is ``"true"`` (the true pose and velocity, fixed gates),
+    ``"perturbed"`` (the predicted pose of :func:`association_window`, its 6 x 6 covariance, the true
+    velocity; two passes) or ``"tracker"`` (predicted pose and velocity, 12 x 12 covariance).
     ``fast`` (default :func:`~eventgeom.experiments.sweeps.fast_mode`): one seed, three levels each.
     Columns: the keys of :func:`score`, ``precision``, ``recall``, ``events``, ``cpu_s`` (both
     predictions' association). Cached as CSV keyed by the parameters.
@@ -111,7 +118,7 @@ def association_trials(n_seeds: int = 4, fast: bool | None = None, *, kinds: Any
     if fast_mode() if fast is None else fast:
         n_seeds, clutters, noises = 1, tuple(clutters)[::2][:3], tuple(noises)[:3]
     params = dict(n_seeds=n_seeds, kinds=list(kinds), n_lines=list(n_lines), clutters=list(clutters),
-                  noises=list(noises), speed=speed, seed0=seed0, version=1)
+                  noises=list(noises), speed=speed, seed0=seed0, version=2)
     path = _cache_path(params)
     if cache and path.exists():
         return pd.read_csv(path)
@@ -128,10 +135,11 @@ def association_trials(n_seeds: int = 4, fast: bool | None = None, *, kinds: Any
     for sweep, kind, L, c, z, seed in it:
         w = association_window(seed, kind, L, clutter=c, noise=z, speed=speed)
         opts = {} if sweep == "clutter" else {"noise_px": z, "gate_px": 3.0 * z}
-        for pred in ("true", "perturbed"):
-            pose, cov = (w.pose, None) if pred == "true" else (w.predicted, w.covariance)
+        for pred, (pose, vel, cov) in (("true", (w.pose, w.velocity, None)),
+                                       ("perturbed", (w.predicted, w.velocity, w.covariance)),
+                                       ("tracker", (w.predicted, w.predicted_velocity, w.covariance12))):
             cpu = time.process_time()
-            a = associate(w.stream.events, CAMERA, w.line_map, pose, w.velocity, t0=w.t0, covariance=cov, **opts)
+            a = associate(w.stream.events, CAMERA, w.line_map, pose, vel, t0=w.t0, covariance=cov, **opts)
             cpu = time.process_time() - cpu
             row = score(a, w.stream)
             row.update(sweep=sweep, kind=kind, n_lines=L, clutter=c, noise=z, seed=seed, prediction=pred,
@@ -180,7 +188,8 @@ def throughput(repeat: int = 5, speeds: Any = (300.0, 1000.0), kinds: Any = ("3d
 
 def plot_precision_recall(df: Any) -> Any:
     """Precision and recall (pooled over seeds) against clutter fraction and pixel noise, per map kind and
-    size, for the true state and the perturbed prediction; the targets (99 %, 95 %) as grey lines."""
+    size, for the true state (solid) and the predictions (dashed: pose, dotted: pose and velocity); the
+    targets (99 %, 95 %) as grey lines."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 7), layout="constrained")
@@ -192,7 +201,7 @@ def plot_precision_recall(df: Any) -> Any:
         for (kind, L, pred), g in d.groupby(["kind", "n_lines", "prediction"]):
             pooled = g.groupby(xcol)[["right", "assigned", "line_events"]].sum()
             col = colors.setdefault((kind, L), f"C{len(colors)}")
-            ls = "-" if pred == "true" else "--"
+            ls = {"true": "-", "perturbed": "--"}.get(pred, ":")
             lab = f"{kind}, {L} lines, {pred}"
             axes[0, j].plot(pooled.index, 100 * pooled["right"] / pooled["assigned"], ls, marker="o", color=col,
                             label=lab)
