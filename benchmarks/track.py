@@ -30,13 +30,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--duration", type=float, default=1.0, help="seconds per run")
     ap.add_argument("--speeds", type=float, nargs="+", default=[300.0, 1000.0])
+    ap.add_argument("--threshold", type=float, default=4.0, help="simulator: px of normal motion per event")
+    ap.add_argument("--seed0", type=int, default=0)
     ap.add_argument("--blackout-runs", type=int, default=10)
     ap.add_argument("--out", default=None, help="folder for the per-window and per-run CSVs")
     args = ap.parse_args(argv)
     pd.set_option("display.width", 200)
     t0 = time.perf_counter()
     if args.runs > 0:
-        df = tracking_runs(args.runs, args.duration, fast=False, speeds=tuple(args.speeds), cache=False, progress=True)
+        df = tracking_runs(args.runs, args.duration, fast=False, speeds=tuple(args.speeds), seed0=args.seed0,
+                           threshold_px=args.threshold, cache=False, progress=True)
         summ = summarize(df)
         cols = ["run", "map", "max_speed", "windows", "tracked", "coasting", "lost", "median_rot_deg",
                 "floor_median_rot_deg", "ratio", "p95_rot_deg", "max_rot_deg", "diverged", "events", "events_per_s",

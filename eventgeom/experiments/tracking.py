@@ -163,9 +163,10 @@ def _fast_default(fast: bool | None) -> bool:
 
 def tracking_runs(n_runs: int = 20, duration: float = 10.0, fast: bool | None = None, *,
                   speeds: tuple[float, ...] = (300.0, 1000.0), kinds: tuple[str, ...] = ("3d", "planar"),
-                  seed0: int = 0, options: TrackOptions | None = None, cache: bool = True,
-                  progress: bool = False) -> Any:
-    """``n_runs`` seeded runs cycling over ``kinds`` x ``speeds`` (peak deg/s), per-window rows of all.
+                  seed0: int = 0, options: TrackOptions | None = None, threshold_px: float = 4.0,
+                  cache: bool = True, progress: bool = False) -> Any:
+    """``n_runs`` seeded runs cycling over ``kinds`` x ``speeds`` (peak deg/s), per-window rows of all
+    (``threshold_px``: px of normal motion per event of the simulator).
 
     ``fast`` (default :func:`~eventgeom.experiments.sweeps.fast_mode`): 2 runs of 0.3 s. Results are
     cached as CSV under ``paths.cache_dir() / "tracking"`` keyed by the parameters; the run facts are
@@ -175,7 +176,7 @@ def tracking_runs(n_runs: int = 20, duration: float = 10.0, fast: bool | None = 
     if _fast_default(fast):
         n_runs, duration = min(n_runs, 2), min(duration, 0.3)
     params = dict(n_runs=n_runs, duration=duration, speeds=list(speeds), kinds=list(kinds), seed0=seed0,
-                  options=repr(options), version=1)
+                  options=repr(options), threshold_px=threshold_px, version=1)
     path = _cache_path("runs", params)
     if cache and path.exists():
         return pd.read_csv(path)
@@ -188,7 +189,7 @@ def tracking_runs(n_runs: int = 20, duration: float = 10.0, fast: bool | None = 
         it = tqdm(it, desc="tracking runs")
     for i in it:
         kind, speed = combos[i % len(combos)]
-        df, facts = track_run(seed0 + i, kind, duration, speed, options=options)
+        df, facts = track_run(seed0 + i, kind, duration, speed, options=options, threshold_px=threshold_px)
         for key in ("events", "wall_s", "cpu_s", "events_per_s", "depth"):
             df[key] = facts[key]
         df["run"] = i
