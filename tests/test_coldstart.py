@@ -74,7 +74,7 @@ def test_right_pose_on_simulated_windows(kind, n_lines, seeds):
             rot, _, rel = pose_errors(r.pose, truth, w.line_map)
             # never wrong: a found pose is right (measured errors: median ~0.1 deg, ~0.2 %)
             assert rot <= 1.0 and rel <= 0.02, (seed, rot, rel)
-            assert r.reason == "" and r.lines_matched >= 5 and r.detected_explained >= 0.8
+            assert r.reason == "" and r.lines_matched >= 5 and r.detected_explained >= 0.95
             ok += 1
         else:
             assert r.pose is None and r.reason
@@ -146,3 +146,17 @@ def test_prior_pose_near_the_truth_is_refined_and_a_wrong_one_is_not_trusted():
     assert not r.found or pose_errors(r.pose, w.trajectory.pose_at(r.t0), w.line_map)[0] <= 1.0
     with pytest.raises(ValueError, match="prior_pose"):
         cold_start(w.events, w.camera, w.line_map, prior_pose=np.eye(4))
+
+
+def test_study_functions_and_figure():
+    import pandas as pd
+
+    from eventgeom.experiments.coldstart import coldstart_trials, plot_coldstart
+    df = coldstart_trials(1, (10,), ("3d",), fast=True)
+    assert len(df) == 1 and bool(df.right.iloc[0]) and not bool(df.wrong.iloc[0])
+    fake = pd.DataFrame(dict(kind=["3d", "3d", "planar"], n_lines=[10, 20, 10], right=[True, False, True],
+                             found=[True, False, True], wrong=[False, False, False], time_ms=[50.0, 200.0, 60.0]))
+    fig = plot_coldstart(fake)
+    assert len(fig.axes) == 2
+    with pytest.raises(ValueError, match="time_ms"):
+        plot_coldstart(fake.drop(columns="time_ms"))

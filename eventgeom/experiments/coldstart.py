@@ -3,6 +3,7 @@
 * :func:`coldstart_window` — one seeded window of events of a random map (3D or planar) with its truth;
 * :func:`coldstart_trials` — :func:`~eventgeom.frontend.cold_start` on many windows -> DataFrame;
 * :func:`wrong_map_trials` — events of one map, cold start with another (must never be found);
+* :func:`calibration_candidates` — the verification statistics of every hypothesis verified, right or wrong;
 * :func:`plot_coldstart` — success / not found / wrong and time per map size.
 
 Success: found and within 1 deg and 2 % of the camera's distance to the map (2 cm at 1 m). Used by
@@ -24,7 +25,7 @@ from ..io import EventArray
 from ..linemap import LineMap
 
 __all__ = ["COLDSTART_CAMERA", "ColdStartWindow", "coldstart_window", "pose_errors", "coldstart_trials",
-           "wrong_map_trials", "plot_coldstart"]
+           "wrong_map_trials", "calibration_candidates", "plot_coldstart"]
 
 #: 640 x 480, f = 500 px, radial distortion (the front-end's benchmark camera).
 COLDSTART_CAMERA = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
@@ -135,6 +136,40 @@ def wrong_map_trials(n: int, map_sizes: Any = (10, 20, 50), kinds: Any = ("3d", 
                                  time_ms=1e3 * res.time_s, verified=res.verified, explained=res.events_explained,
                                  detected_explained=res.detected_explained, lines_matched=res.lines_matched,
                                  coverage=res.coverage, reason=res.reason))
+    return pd.DataFrame(rows)
+
+
+def calibration_candidates(n: int, map_sizes: Any = (10, 20, 50), kinds: Any = ("3d", "planar"), fast: bool = False,
+                           *, other_map: bool = False, time_budget: float = 0.3, seed0: int = 0) -> Any:
+    """The raw-event statistics of every hypothesis the search verifies, with acceptance disabled
+    (``min_lines`` out of reach, so the search runs for ``time_budget`` CPU seconds per window).
+
+    One row per hypothesis (before refinement, ``matched`` >= 0, and after, ``matched == -1``):
+    ``kind, n_lines, seed, explained, detected_explained, lines, coverage, tight`` (the fraction of
+    the events on detected segments within half the verification distance), ``rot_deg``, ``pos_rel``
+    (against the truth; NaN with ``other_map``: every hypothesis is then wrong), ``right``.
+    """
+    import pandas as pd
+
+    from ..frontend import ColdStartOptions, cold_start
+    from ..simulate import random_line_map
+    n = min(int(n), 2) if fast else int(n)
+    opt = ColdStartOptions(min_lines=10**9, time_budget=time_budget, cpu_clock=True)
+    rows = []
+    for kind in kinds:
+        for L in map_sizes:
+            for seed in range(seed0, seed0 + n):
+                win = coldstart_window(seed, L, kind)
+                m = random_line_map(np.random.default_rng(seed + 7_919), L, kind) if other_map else win.line_map
+                res = cold_start(win.events, win.camera, m, options=opt, return_candidates=True)
+                cands = res.detail.get("candidates", np.zeros((0, 7)))
+                for st, pose in zip(cands, res.detail.get("candidate_poses", [])):
+                    rot = rel = np.nan
+                    if not other_map:
+                        rot, _, rel = pose_errors(pose, win.trajectory.pose_at(res.t0), win.line_map)
+                    rows.append(dict(kind=kind, n_lines=L, seed=seed, explained=st[0], detected_explained=st[1],
+                                     lines=int(st[2]), coverage=st[3], matched=int(st[4]), tight=st[6],
+                                     rot_deg=rot, pos_rel=rel, right=bool(rot <= 1.0 and rel <= 0.02)))
     return pd.DataFrame(rows)
 
 

@@ -109,7 +109,7 @@ class ColdStartOptions:
     refine_keep: float = 0.8
     max_extra_passes: int = 4
     min_lines: int = 5
-    min_explained: float = 0.93
+    min_explained: float = 0.95
     min_coverage: float = 0.8
     min_line_events: int = 10
     time_budget: float = 0.2
@@ -344,7 +344,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     return_candidates : bool
         Keep the statistics of every hypothesis verified on raw events in
         ``detail["candidates"]`` (rows: explained, explained of the detected, lines, coverage, matched
-        detections or -1 after refinement, accepted) and
+        detections or -1 after refinement, accepted, explained of the detected within ``verify_px / 2``) and
         their poses in ``detail["candidate_poses"]`` (for calibration).
 
     Returns
@@ -439,7 +439,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     out_tri = np.empty(cap, np.int64)
     cos_tol = float(np.cos(np.radians(opt.match_angle_deg)))
     n_hyp = n_tri = n_ver = 0
-    best = np.zeros(4)  # statistics of the best hypothesis verified (explained, of the detected, lines, coverage)
+    best = np.zeros(5)  # statistics of the best hypothesis verified (explained, of the detected, lines, coverage)
     cands: list[Array] = []
     cand_poses: list[Pose] = []
     t_search, c_search = time.perf_counter(), time.process_time()
@@ -450,7 +450,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         timing["search"] = time.perf_counter() - t_search - timing["verify"]
         timing["search_verify_cpu"] = time.process_time() - c_search
         if return_candidates:
-            base["detail"].update(candidates=np.array(cands).reshape(-1, 6), candidate_poses=cand_poses)
+            base["detail"].update(candidates=np.array(cands).reshape(-1, 7), candidate_poses=cand_poses)
         return ColdStartResult(found, pose, vel, why, t0, float(st[0]), int(st[2]), float(st[3]), D, n_hyp, n_tri,
                                n_ver, time.perf_counter() - start, base["n_events"], base["window"], float(st[1]),
                                base["detail"])
@@ -461,7 +461,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     def note(st: Array, pose: Pose, matched: int) -> None:
         nonlocal best
         if return_candidates:
-            cands.append(np.r_[st, matched, _accepted(st, opt)])
+            cands.append(np.r_[st[:4], matched, _accepted(st, opt), st[4]])
             cand_poses.append(pose)
         if st[1] > best[1]:
             best = st
@@ -539,15 +539,16 @@ def _occupancy(u: Array, v: Array, tab: Any, origin: tuple[float, float], shape:
 
 def _verify(K: Any, u: Array, v: Array, on_det: NDArray[np.bool_], Rs: Array, ts: Array, P: Array, Q: Array,
             Kp: Array, origin: tuple[float, float], occ: NDArray[np.int8], opt: ColdStartOptions) -> Array:
-    """Raw-event statistics of poses (K,): rows (explained, explained of the detected, lines, coverage)."""
+    """Raw-event statistics of poses (K,): rows (explained, explained of the detected, lines, coverage,
+    explained of the detected within verify_px / 2)."""
     n = Rs.shape[0]
-    expl = np.empty((n, 2))
+    expl = np.empty((n, 3))
     nl = np.empty(n, np.int64)
     cov = np.empty((n, 2))
     K.score_events(u, v, on_det, np.ascontiguousarray(Rs), np.ascontiguousarray(ts), P, Q, Kp, float(opt.near),
                    float(opt.verify_px), np.array(origin), 3.0, occ, occ.shape[1], occ.shape[0],
                    int(opt.min_line_events), expl, nl, cov, np.empty(P.shape[0], np.int64))
-    return np.column_stack([expl, nl, cov[:, 1]])
+    return np.column_stack([expl[:, :2], nl, cov[:, 1], expl[:, 2]])
 
 
 def _accepted(st: Array, opt: ColdStartOptions) -> bool:

@@ -482,7 +482,8 @@ def score_events(u, v, on_det, Rs, ts, P, Q, Kp, near, thr, origin, step_px, occ
     """Raw-event statistics of K poses (Rs (K, 3, 3), ts (K, 3)) of the map segments P-Q (L, 3).
 
     Per pose: ``out_expl[k, 0]`` the fraction of events within ``thr`` px of some projected segment,
-    ``out_expl[k, 1]`` that of the events ``on_det`` (E,) (those on detected 2D segments);
+    ``out_expl[k, 1]`` that of the events ``on_det`` (E,) (those on detected 2D segments) and
+    ``out_expl[k, 2]`` theirs within ``thr / 2``;
     ``out_lines`` the segments with >= ``min_line_events`` of them; ``out_cov`` the fraction of the
     projected length on the sensor (sampled every ``step_px``) whose pixel is 1 in the dilated event
     occupancy ``occ`` (occ_h, occ_w) of int8 (-1 off the sensor, 0 no event near; pixel (x, y) at
@@ -502,6 +503,7 @@ def score_events(u, v, on_det, Rs, ts, P, Q, Kp, near, thr, origin, step_px, occ
         ne = 0
         nd = 0
         nd_in = 0
+        nd_tight = 0
         for e in range(E):
             if on_det[e]:
                 nd += 1
@@ -526,8 +528,11 @@ def score_events(u, v, on_det, Rs, ts, P, Q, Kp, near, thr, origin, step_px, occ
                 counts[arg] += 1
                 if on_det[e]:
                     nd_in += 1
+                    if best <= 0.25 * thr2:
+                        nd_tight += 1
         out_expl[k, 0] = ne / max(E, 1)
         out_expl[k, 1] = nd_in / max(nd, 1)
+        out_expl[k, 2] = nd_tight / max(nd, 1)
         nl = 0
         tot = 0.0
         hit = 0.0
