@@ -457,12 +457,12 @@ class TrackerRun:
 
 
 def run_tracker(rec: EcdRecording, wmap: Any, width: float, *, start: str = "truth", options: Any = None,
-                progress: bool = False) -> TrackerRun:
+                progress: bool = False, t_start: float | None = None, t_end: float | None = None) -> TrackerRun:
     """Run :func:`eventgeom.track` over ``rec``'s events inside the ground truth's span with the wall map.
 
     ``start="truth"``: initial pose = the ground truth (with the map's offset) at the first event inside
     the ground truth's span, zero initial velocity; ``"cold"``: no initial pose (the tracker's cold start).
-    The ground truth is used only to score.
+    The ground truth is used only to score. ``t_start``, ``t_end`` (s): limit the events further.
 
     Raises
     ------
@@ -476,7 +476,8 @@ def run_tracker(rec: EcdRecording, wmap: Any, width: float, *, start: str = "tru
         raise ValueError(f"start must be 'truth' or 'cold', found {start!r}")
     recc = rec.with_camera_offset(wmap.camera_offset)
     lo, hi = recc.trajectory.time_range
-    ev = rec.events.between(lo, hi)
+    ev = rec.events.between(max(lo, -math.inf if t_start is None else float(t_start)),
+                            min(hi, math.inf if t_end is None else float(t_end)))
     if len(ev) == 0:
         raise ValueError("the events do not overlap the ground truth")
     t_start = float(ev.t[0])

@@ -138,7 +138,7 @@ def _cli_track(args: Any) -> int:
                 print(f"  {assoc:8s} {w:5g} ms {r['method']:8s} kept {r['kept']:3d}/{r['windows']:3d} "
                       f"mirrors {r['mirrors']}  median {r['med_rot_deg']:.3f} deg {r['med_centre_cm']:.3f} cm  "
                       f"({r['med_lines']:.0f} lines, {r['med_events']:.0f} events per window)")
-    trackers = [] if args.no_tracker else _cli_trackers(rec, wmap, windows, out)
+    trackers = [] if args.no_tracker else _cli_trackers(rec, wmap, windows, out, args.start, args.end)
     write_csv(per_window, out / "per_window.csv")
     write_csv(summary, out / "summary.csv")
     write_csv(evo_rows, out / "evo.csv")
@@ -151,7 +151,8 @@ def _cli_track(args: Any) -> int:
     return 0
 
 
-def _cli_trackers(rec: EcdRecording, wmap: Any, windows: tuple[float, ...], out: Path) -> list[TrackerRun]:
+def _cli_trackers(rec: EcdRecording, wmap: Any, windows: tuple[float, ...], out: Path, t_start: float | None,
+                  t_end: float | None) -> list[TrackerRun]:
     """The tracker from the ground truth and cold, per window length: ``tracker.csv`` and TUM files."""
     from ..io import write_tum_poses
 
@@ -159,7 +160,7 @@ def _cli_trackers(rec: EcdRecording, wmap: Any, windows: tuple[float, ...], out:
     for w in windows:
         for start in ("truth", "cold"):
             try:
-                tr = run_tracker(rec, wmap, w / 1000.0, start=start)
+                tr = run_tracker(rec, wmap, w / 1000.0, start=start, t_start=t_start, t_end=t_end)
             except (ValueError, DegenerateError) as exc:
                 print(f"  tracker {start} {w:g} ms: not run: {exc}")
                 continue
