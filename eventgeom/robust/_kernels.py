@@ -247,7 +247,7 @@ def _degenerate(li, par, cop, dn, tol):  # pragma: no cover - compiled
 
 @jit
 def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
-                half, screen, best_score):  # pragma: no cover - compiled
+                half, screen, best_score, min_in):  # pragma: no cover - compiled
     """One batch of the robust pose search: ``n_want`` minimal samples drawn from the uniform numbers
     ``u`` (M, 3) over ``pool`` (usable slices; triples repeating a line are redrawn), degenerate
     triples skipped, every real rotation of :func:`p3l_rotations` with its sample's translation
@@ -256,8 +256,9 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
     ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers without their pixel distances;
     a candidate is dropped as soon as its score (from that lower bound on) reaches
     ``min(best_score, batch best)``; returns after the first sample whose best beats ``best_score``
-    (the caller optimises it locally and goes on). Returns the best ``R, t, score, n_in`` and the
-    counts ``drawn, skipped, tried`` (candidates scored) and ``screened`` (rejected by the bound)."""
+    (the caller optimises it locally and goes on); candidates with fewer than ``min_in`` inlier slices
+    are ignored. Returns the best ``R, t, score, n_in`` and the counts ``drawn, skipped, tried``
+    (candidates scored) and ``screened`` (rejected by the bound)."""
     S = sl.shape[0]
     P = pool.shape[0]
     smp = np.empty(3, dtype=np.int64)
@@ -327,7 +328,7 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
                 n_in += ok
                 if sc >= bound:
                     break
-            if sc < best:
+            if sc < best and n_in >= min_in:
                 best, best_n = sc, n_in
                 best_R[:, :] = R
                 best_t[:] = t

@@ -135,8 +135,8 @@ class PoseEstimator:
                      ) -> tuple[tuple[Array, Array] | None, float, int, int, int, int]:
         """Up to ``n`` samples drawn, solved and scored in one compiled call (candidates whose lower
         bound cannot beat ``best_score`` are not scored), stopping after the first sample that beats
-        ``best_score``. Returns the best model (None if no candidate), its score and inlier count, and
-        the samples drawn, skipped and candidates scored."""
+        ``best_score`` with at least ``sample_size`` inlier slices. Returns the best model (None if no
+        candidate), its score and inlier count, and the samples drawn, skipped and candidates scored."""
         if self.n_pool_lines < 3:
             return None, math.inf, 0, n, n, 0
         drawn = skipped = tried = 0
@@ -147,7 +147,7 @@ class PoseEstimator:
             R, t, sc, n_in, dr, sk, tr, _ = _kernels.pose_search(
                 u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.W, self.hs, self.off, self.cnt,
                 self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, 0.5, SCREEN,
-                min(best_score, best_s))
+                min(best_score, best_s), self.sample_size)
             drawn, skipped, tried = drawn + dr, skipped + sk, tried + tr
             if sc < best_s:
                 best, best_s, best_n = (R, t), sc, n_in
