@@ -41,10 +41,10 @@ def scenes():
     return [_scene(rng) for _ in range(80)]
 
 
-# trials per outlier fraction and the lowest success rate accepted: the rates measured on 300 trials
-# (notes/robust.md) are 99.7 / 96.7 / 88 % at 30 / 50 / 70 % wrong (the oracle's); each bound is >= 3
-# binomial standard deviations of its trial count below them
-CASES = [(0.0, 15, 0.93), (0.3, 80, 0.95), (0.5, 80, 0.90), (0.7, 40, 0.70)]
+# trials per outlier fraction and the lowest success rate accepted: the rates measured on 1000 trials
+# (notes/robust.md) are 99.3 / 98.3-98.6 / 87.1-87.6 % at 30 / 50 / 70 % wrong (the oracle's 99.3 / 98.6 /
+# 88.6 %); each bound is >= 3 binomial standard deviations of its trial count below them
+CASES = [(0.0, 15, 0.93), (0.3, 80, 0.95), (0.5, 80, 0.93), (0.7, 40, 0.70)]
 
 
 @pytest.mark.parametrize("frac,n,min_rate", CASES)
