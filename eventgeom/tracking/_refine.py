@@ -84,7 +84,7 @@ def log_rotation(R: Array) -> Array:
 
 
 def _stats(lines: Lines3D, obs: Observations, pose: Pose, vel: Velocity, t0: float,
-           max_events: int = 2000) -> tuple[float, float]:
+           max_events: int = 500) -> tuple[float, float]:
     """Fraction of events in front of the camera (at their slices' times) and the median event depth,
     on at most ``max_events`` evenly spaced events (as ``_front_fraction`` and ``event_depth``)."""
     E = obs.n_events
