@@ -8,7 +8,7 @@ per size and kind): never found. Prints per (kind, size): right / found / wrong,
 percentile wall time and CPU time per attempt, median line triples tried and the CPU time of the
 search and verification per triple tried (an upper bound of the search's own cost per triple); the
 search's budget is ``--budget`` seconds of wall time, or of CPU time with ``--cpu-clock``
-(wall time on a shared machine is inflated by the other jobs: both are printed). No peer: PoseLib and
+(wall time also counts the time other processes hold the CPU: both are printed). No peer: PoseLib and
 OpenCV have no correspondence-free line pose; the per-triple cost is beside ``abs_pol_minimal_batch``'s
 per-sample cost measured in the same run. Targets: >= 95 % right, <= 200 ms, 0 wrong.
 

@@ -2,7 +2,7 @@
 
 Entry point :func:`cold_start` -> :class:`ColdStartResult` (options: :class:`ColdStartOptions`).
 Steps: 2D segments detected on the window's event image (undistorted pixels, OpenCV's probabilistic
-Hough transform, refined on the events by total least squares); triples of well-supported detections
+Hough transform, refined on the events by total least squares); triples of the longest detections
 matched to ordered triples of map lines, each solved in closed form (rotation from the three
 orthogonality constraints ``n . R d = 0``, translation from ``n . (R P + t) = 0``) and screened by
 cheirality, extent and how many other detections lie on projected map segments; survivors verified on
@@ -52,7 +52,8 @@ class ColdStartOptions:
         Detection: events within ``band_px`` of a segment's line, at least ``min_support`` events over
         ``min_length_px``, runs cut at gaps > ``max_gap_px``; at most ``max_detections``, best first.
     anchor_pool, max_anchor_triples : int
-        Anchor triples are drawn from the ``anchor_pool`` best-supported detections, at most
+        Anchor triples are drawn from the ``anchor_pool`` longest detections (all if none of those
+        is well-conditioned), at most
         ``max_anchor_triples`` of them (by their worst rank, well-conditioned ones only).
     ext_tol_px, match_px, match_angle_deg : float
         Screening: a detection lies on a projected map segment when both its ends are within
@@ -80,8 +81,8 @@ class ColdStartOptions:
     time_budget : float
         Seconds of search and verification (after the detection) before "not found".
     cpu_clock : bool
-        Measure the budget in this process's CPU time instead of wall time (for studies on a shared
-        machine, where wall time is inflated by other jobs).
+        Measure the budget in this process's CPU time instead of wall time (wall time also counts
+        the time other processes hold the CPU).
     near : float
         Depth (map unit) in front of the camera where segments are seen.
     joint_passes : int
@@ -299,11 +300,12 @@ def _detect(u: Array, v: Array, origin: tuple[float, float], shape: tuple[int, i
     return ends[:nd][o], lines[:nd][o], sup[:nd][o], sig[:nd][o], label
 
 
-def _anchor_triples(nrm: Array, ends: Array, sup: Array, opt: ColdStartOptions) -> list[tuple[int, int, int]]:
+def _anchor_triples(nrm: Array, ends: Array, sup: Array, opt: ColdStartOptions, pool_size: int
+                    ) -> list[tuple[int, int, int]]:
     """Triples of the first detections (ranks) whose image lines are neither nearly parallel
     (>= 6 deg apart) nor nearly concurrent (smallest singular value of their unit normals, in
     normalised coordinates, >= 0.01), by worst rank and rank sum traded against both conditionings."""
-    pool = range(min(int(opt.anchor_pool), len(sup)))
+    pool = range(min(pool_size, len(sup)))
     dirs = ends[:, 1] - ends[:, 0]
     dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
     scored = []
@@ -373,7 +375,7 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         raise DegenerateError(f"line_map must hold >= 3 segments for a pose, found {len(line_map)}")
     tab = pixel_table(camera)  # computed once per camera, cached
     check_events(events, camera)
-    K = _kern()  # compiled once per machine, loaded once per process
+    K = _kern()  # compiled once (disk cache), loaded once per process
     rng = rng if rng is not None else np.random.default_rng(0)
     if len(events) == 0:
         return _fail("the window holds no events", float("nan"), start)
@@ -413,7 +415,9 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     Kp = np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]])
     nrm = lines2d @ Kc  # (K' l)' : the plane normals in normalised coordinates
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    anchors = _anchor_triples(nrm, ends, sup, opt)
+    anchors = _anchor_triples(nrm, ends, sup, opt, int(opt.anchor_pool))
+    if not anchors:  # all nearly parallel or concurrent: look further down the list
+        anchors = _anchor_triples(nrm, ends, sup, opt, D)
     if not anchors and prior_pose is None:
         return _fail(f"no well-conditioned triple among the {D} detected segments (concurrent or parallel)", t0,
                      start, **base)
