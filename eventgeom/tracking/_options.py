@@ -84,7 +84,7 @@ class TrackOptions:
     accel_angle_deg: float = 0.25
     accel_smoothing: float = 0.3
     min_window: float = 0.0005
-    narrow_sigma_px: float = 6.0
+    narrow_sigma_px: float = 12.0
     gate_px: float = 3.0
     loss_scale_px: float = 2.0
     inlier_px: float = 3.0
@@ -107,7 +107,7 @@ class TrackOptions:
     cold_start_every: float = 0.0
     prior: str = "velocity"
     sigma_px: float = 1.0
-    max_steps: int = 4
+    max_steps: int = 3
 
     def __post_init__(self) -> None:
         for f in fields(self):
