@@ -102,14 +102,6 @@ def project_segments(line_map: LineMap, camera: PinholeCamera, pose: Pose, veloc
     return A, B, valid
 
 
-def _visible(A: Array, B: Array, valid: NDArray[np.bool_], camera: PinholeCamera, margin: float) -> NDArray[np.bool_]:
-    lo = np.minimum(A, B)
-    hi = np.maximum(A, B)
-    W, H = camera.width, camera.height
-    return valid & (hi[..., 0] >= -margin) & (lo[..., 0] <= W + margin) & (hi[..., 1] >= -margin) & \
-        (lo[..., 1] <= H + margin)
-
-
 def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Velocity, t0: float, tk: Array,
            near: float, A: Array, B: Array, cov: Array | None, gate_px: float, k_sigma: float) -> Array:
     """Per-interval gates (K-1, L): ``sqrt(gate_px^2 + (k_sigma * std)^2)``, ``std`` the larger
@@ -311,25 +303,13 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
     tb = max(tb, ta + 1e-9)
     # knots: the linear interpolation of the endpoints within max_interp_px of their projection at the
     # midpoints, and no endpoint moving more than half a grid cell per interval (few candidates per cell)
-    K = 2
-    while True:  # the knots and their midpoints in one call; the error of the interpolation ~ (interval)^2
-        tf = np.linspace(ta, tb, 2 * K - 1)
-        Af, Bf, vf = project_segments(line_map, camera, pose, velocity, t0, tf, near)
-        A, B, valid, tk = Af[::2], Bf[::2], vf[::2], tf[::2]
-        vis = _visible(A, B, valid, camera, 4 * gate_px)
-        if K >= MAX_KNOTS:
-            break
-        use = vis[1:] & vis[:-1] & vf[1::2]
-        if not np.any(use):
-            break
-        err = np.maximum(np.abs(Af[1::2] - 0.5 * (A[1:] + A[:-1])).max(axis=-1),
-                         np.abs(Bf[1::2] - 0.5 * (B[1:] + B[:-1])).max(axis=-1))[use].max()
-        mot = np.sqrt(np.maximum(((A[1:] - A[:-1]) ** 2).sum(-1), ((B[1:] - B[:-1]) ** 2).sum(-1))[use].max())
-        need = max(int(np.ceil((K - 1) * np.sqrt(err / max_interp_px) * 1.05)),
-                   int(np.ceil((K - 1) * mot / (0.5 * cell_px)))) + 1
-        if err <= max_interp_px and need <= K:
-            break
-        K = min(max(need, K + 1), MAX_KNOTS)
+    P, Q = (np.ascontiguousarray(X) for X in line_map.endpoints)
+    Kc = camera.K
+    K, A, B, valid, vis = _kernels.choose_knots(
+        pose.R, pose.t, velocity.omega, velocity.v, ta, tb, t0, P, Q,
+        np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]]), float(near), float(max_interp_px),
+        0.5 * float(cell_px), float(camera.width), float(camera.height), 4.0 * float(gate_px), MAX_KNOTS)
+    tk = np.linspace(ta, tb, K)
     gate = _gates(line_map, camera, pose, velocity, t0, tk, near, A, B, cov, gate_px, k_sigma)
     n_visible = int(np.count_nonzero(vis.any(axis=0)))
     grid = None

@@ -91,6 +91,56 @@ def project_knots(R, tv, om, v, tau, P, Q, Kc, near, A, B, valid):  # pragma: no
 
 
 @jit
+def choose_knots(R, tv, om, v, ta, tb, t0, P, Q, Kc, near, tol, half_cell, width, height, margin,
+                 kmax):  # pragma: no cover - compiled
+    """Knots over ``[ta, tb]``: ``K`` raised (from 2) until the linear interpolation of the endpoints is
+    within ``tol`` px of their projection at the midpoints and no endpoint moves more than
+    ``half_cell`` px per interval (intervals where the segment is in view at both knots), at most
+    ``kmax``. Returns ``(K, A, B, valid, vis)`` at the ``K`` knots (:func:`project_knots`; ``vis``:
+    valid and the endpoints' box within ``margin`` px of the image)."""
+    L = P.shape[0]
+    nmax = 2 * kmax - 1
+    Af = np.empty((nmax, L, 2))
+    Bf = np.empty((nmax, L, 2))
+    vf = np.empty((nmax, L), np.bool_)
+    vis = np.empty((kmax, L), np.bool_)
+    K = 2
+    while True:
+        nf = 2 * K - 1
+        tau = np.empty(nf)
+        for i in range(nf):
+            tau[i] = (ta - t0) + (tb - ta) * (i / (nf - 1))
+        project_knots(R, tv, om, v, tau, P, Q, Kc, near, Af[:nf], Bf[:nf], vf[:nf])
+        for k in range(K):
+            for l in range(L):
+                ax, ay, bx, by = Af[2 * k, l, 0], Af[2 * k, l, 1], Bf[2 * k, l, 0], Bf[2 * k, l, 1]
+                vis[k, l] = vf[2 * k, l] and max(ax, bx) >= -margin and min(ax, bx) <= width + margin and \
+                    max(ay, by) >= -margin and min(ay, by) <= height + margin
+        if K >= kmax:
+            break
+        err, mot, used = 0.0, 0.0, False
+        for k in range(K - 1):
+            for l in range(L):
+                if not (vis[k, l] and vis[k + 1, l] and vf[2 * k + 1, l]):
+                    continue
+                used = True
+                for c in range(2):
+                    err = max(err, abs(Af[2 * k + 1, l, c] - 0.5 * (Af[2 * k, l, c] + Af[2 * k + 2, l, c])),
+                              abs(Bf[2 * k + 1, l, c] - 0.5 * (Bf[2 * k, l, c] + Bf[2 * k + 2, l, c])))
+                da = (Af[2 * k + 2, l, 0] - Af[2 * k, l, 0]) ** 2 + (Af[2 * k + 2, l, 1] - Af[2 * k, l, 1]) ** 2
+                db = (Bf[2 * k + 2, l, 0] - Bf[2 * k, l, 0]) ** 2 + (Bf[2 * k + 2, l, 1] - Bf[2 * k, l, 1]) ** 2
+                mot = max(mot, np.sqrt(max(da, db)))
+        if not used:
+            break
+        need = max(int(np.ceil((K - 1) * np.sqrt(err / tol) * 1.05)), int(np.ceil((K - 1) * mot / half_cell))) + 1
+        if err <= tol and need <= K:
+            break
+        K = min(max(need, K + 1), kmax)
+    nf = 2 * K - 1
+    return K, Af[:nf:2].copy(), Bf[:nf:2].copy(), vf[:nf:2].copy(), vis[:K].copy()
+
+
+@jit
 def check_pass(t, x, y, width, height):  # pragma: no cover - compiled
     """One pass over the events: ``(non-finite times, decreasing steps, first decrease (index of the
     later event, -1 if none), x off the sensor, y off the sensor)``."""
