@@ -177,7 +177,7 @@ class PoseEstimator:
     def refine_model(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> tuple[Array, Array]:
         """Gauss-Newton (compiled) on the pixel distances of the inlier slices' events; the start when
         it does not improve."""
-        if np.unique(self.sl[inliers]).size < 3:
+        if np.count_nonzero(np.bincount(self.sl[inliers], minlength=3)) < 3:  # fewer than 3 distinct lines
             return model
         R, t, _, _ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
                                                 np.ascontiguousarray(model[0], dtype=float),
