@@ -318,3 +318,21 @@ def test_parallel_lines_skipped_and_not_found():
     res = estimate_pose(lines, obs, focal=F, rng=rng, options=RansacOptions(max_iterations=200))
     assert not res.found and res.reason
     assert res.models_skipped == res.iterations == 200 and res.models_tried == 0
+
+
+def test_event_order_and_prior_arrays_do_not_matter(scenes):
+    """Events need not be grouped by slice; a prior Pose (read-only arrays) is used as given."""
+    sc = scenes[5]
+    rng = np.random.default_rng(17)
+    obs, _ = corrupt(rng, sc.obs.window(0), 20, 0.5)
+    perm = rng.permutation(obs.n_events)
+    shuffled = Observations(obs.slice_line, obs.slice_time, obs.slice_normal, obs.slice_window,
+                            obs.event_slice[perm], obs.event_bearing[perm], obs.event_time[perm], obs.t0)
+    a = estimate_pose(sc.lines, obs, focal=F, rng=np.random.default_rng(1))
+    b = estimate_pose(sc.lines, shuffled, focal=F, rng=np.random.default_rng(1))
+    assert a.found and b.found
+    np.testing.assert_allclose(a.model.R, b.model.R, atol=1e-12)
+    assert np.array_equal(a.inliers, b.inliers) and np.array_equal(a.event_inliers[perm], b.event_inliers)
+    np.testing.assert_allclose(a.score, b.score, rtol=1e-12)
+    c = estimate_pose(sc.lines, obs, focal=F, prior=sc.pose, rng=np.random.default_rng(1))
+    assert c.found and rotation_error_deg(sc.pose.R, c.model.R) < 1.0

@@ -161,8 +161,8 @@ class PoseEstimator:
                       ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
         """Squared pixel residuals (E,), event inlier mask (E,) (within the threshold, in front, of an
         inlier slice) and slice inlier mask (S,) (``slices`` when given, else from :meth:`score_model`)."""
-        r2, front = _kernels.event_residuals(*self._args, np.ascontiguousarray(model[0]),
-                                             np.ascontiguousarray(model[1]), self.f2)
+        r2, front = _kernels.event_residuals(*self._args, np.array(model[0], dtype=float),
+                                             np.array(model[1], dtype=float), self.f2)
         sl = self.score_model(model)[1] if slices is None else slices
         ev = front & (r2 < self.thr2) & sl[self.obs.event_slice]
         return r2, ev, sl
@@ -170,8 +170,8 @@ class PoseEstimator:
     def score_model(self, model: tuple[Array, Array]) -> tuple[float, NDArray[np.bool_]]:
         inl = np.zeros(self.num_data, bool)
         s, _ = _kernels.event_score(self.D, self.Mo, self.sl, self.hs, self.off,
-                                    np.ascontiguousarray(model[0], dtype=float),
-                                    np.ascontiguousarray(model[1], dtype=float), self.thr2, self.f2, 0.5, inl)
+                                    np.array(model[0], dtype=float),
+                                    np.array(model[1], dtype=float), self.thr2, self.f2, 0.5, inl)
         return float(s), inl
 
     def refine_model(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> tuple[Array, Array]:
@@ -180,8 +180,8 @@ class PoseEstimator:
         if np.count_nonzero(np.bincount(self.sl[inliers], minlength=3)) < 3:  # fewer than 3 distinct lines
             return model
         R, t, _, _ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
-                                                np.ascontiguousarray(model[0], dtype=float),
-                                                np.ascontiguousarray(model[1], dtype=float), self.focal, GN_STEPS)
+                                                np.array(model[0], dtype=float),
+                                                np.array(model[1], dtype=float), self.focal, GN_STEPS)
         return R, t
 
     def verdict(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> dict[str, Any]:
@@ -189,7 +189,7 @@ class PoseEstimator:
         constants) on the inlier slices, from compiled sums and the Gauss-Newton ``J'J`` of the local
         optimisation (the per-event distance rows' ``J'J`` exactly). Returns ``reliable``, ``reasons``,
         ``rotation_bound_deg``, ``translation_bound``, ``covariance`` (6, 6; ``(delta, t)``)."""
-        R, t = np.ascontiguousarray(model[0], dtype=float), np.ascontiguousarray(model[1], dtype=float)
+        R, t = np.array(model[0], dtype=float), np.array(model[1], dtype=float)
         _, _, _, JtJ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers, R, t, 1.0, 0)
         E, front, sse, fit, dof_fit, depth = _kernels.verdict_terms(
             self.D, self.Mo, self.sl, self.N, self.obs.event_slice, self.obs.event_bearing, inliers, R, t)
