@@ -183,8 +183,8 @@ class _Tracker:
         rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else math.nan
         base = {**base, "inlier_ratio": ratio, "rms_px": rms}
         if ratio < opt.min_inlier_ratio:
-            return _Measurement(False, f"unreliable: {100 * ratio:.0f} % inlier events (< "
-                                       f"{100 * opt.min_inlier_ratio:.0f} %)", method=method, **base)
+            return _Measurement(False, f"unreliable: {100 * ratio:.1f} % inlier events (< "
+                                       f"{100 * opt.min_inlier_ratio:g} %)", method=method, **base)
         pose_reasons = [s for s in info.reasons if not s.startswith("uncertainty")]
         if pose_reasons:
             return _Measurement(False, "unreliable: " + "; ".join(pose_reasons), method=method, **base)
