@@ -136,6 +136,42 @@ def test_dense_maps_lose_recall_at_crossings_not_precision_to_wrong_lines():
     assert ambiguous_near == ambiguous  # every ambiguous line event has a second segment within its gate
 
 
+def test_compiled_assignment_equals_brute_force():
+    """The grid, its quick line-distance rejection and the two-nearest search equal a dense computation of
+    every event's distance to every interpolated segment (fast motion: many knots)."""
+    from eventgeom.frontend import _associate
+
+    for seed, kind, speed in ((50, "3d", 1000.0), (54, "planar", 1000.0)):
+        _, m, _, s, pose, vel = _window(seed, kind, n_lines=12, speed=speed, half=0.002)
+        ev = s.events
+        a = frontend.associate(ev, CAM, m, pose, vel, t0=T_MID, polarity=False)
+        K = a.counts["knots"]
+        assert K > 3
+        ta, tb = ev.t[0], ev.t[-1]
+        A, B, valid = frontend.project_segments(m, CAM, pose, vel, T_MID, np.linspace(ta, tb, K), 1e-3)
+        q = (ev.t - ta) * (K - 1) / (tb - ta)
+        k = np.clip(q.astype(int), 0, K - 2)
+        f = np.clip(q - k, 0, 1)[:, None, None]
+        Ae, Be = (1 - f) * A[k] + f * A[k + 1], (1 - f) * B[k] + f * B[k + 1]  # (N, L, 2)
+        uv = frontend.pixel_table(CAM).uv[ev.y.astype(np.int64) * CAM.width + ev.x]
+        d = Be - Ae
+        w = uv[:, None] - Ae
+        t = np.clip(np.sum(w * d, -1) / np.maximum(np.sum(d * d, -1), 1e-300), 0, 1)
+        dist = np.linalg.norm(w - t[..., None] * d, axis=-1)
+        dist[~(valid[k] & valid[k + 1])] = np.inf
+        dist[dist > a.gate[k]] = np.inf
+        order = np.argsort(dist, axis=1)
+        d1, d2 = np.take_along_axis(dist, order[:, :2], 1).T
+        l1 = np.where(np.isfinite(d1), order[:, 0], -1)
+        # the same decision from the dense distances: nearest, unless a second is nearly as likely
+        with np.errstate(invalid="ignore"):
+            amb = np.isfinite(d2) & ((d2 ** 2 - d1 ** 2) / 2 < np.log(5.0))
+        ref = np.where(amb, -1, l1)
+        assert np.array_equal(ref, a.label), np.mean(ref == a.label)
+        assert np.allclose(a.distance[np.isfinite(d1)], d1[np.isfinite(d1)], atol=1e-9)
+    assert _associate.MAX_KNOTS >= K
+
+
 def test_likelihood_ambiguity_test():
     cam, m = _two_segment_scene()  # verticals at u = 369.5 and 375.5 (6 px apart)
     u = np.array([371, 372, 373, 370])
