@@ -252,3 +252,16 @@ def test_evaluation_tables_and_figures():
     for fig in (plot_tracking_error(df), plot_error_vs_speed(df, bins=4)):
         ax = fig.axes[0]
         assert ax.get_yscale() == "log" and len(ax.lines) >= 2 and "events" in ax.get_title()
+
+
+def test_tracking_runs_are_cached(tmp_path, monkeypatch):
+    from eventgeom.experiments.tracking import tracking_runs
+    from eventgeom.paths import CACHE_ENV_VAR
+
+    monkeypatch.setenv(CACHE_ENV_VAR, str(tmp_path))
+    df = tracking_runs(n_runs=2, duration=0.06, fast=True, speeds=(300.0,))
+    assert sorted(df["run"].unique()) == [0, 1] and set(df["map"]) == {"3d", "planar"}
+    files = list((tmp_path / "tracking").glob("runs-*.csv"))
+    assert len(files) == 1
+    again = tracking_runs(n_runs=2, duration=0.06, fast=True, speeds=(300.0,))
+    assert len(again) == len(df) and np.allclose(again["rot_err_deg"], df["rot_err_deg"], equal_nan=True)
