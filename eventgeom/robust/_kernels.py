@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..solvers._kernels import jit
+from ..solvers._kernels import eigh3, jit
 from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
 __all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "sample_candidates",
            "pose_search", "pose_gauss_newton", "event_score", "event_scores",
-           "pair_tables", "slice_means", "verdict_terms"]
+           "pair_tables", "slice_means", "verdict_terms", "pose_bounds"]
 
 
 @jit
@@ -608,3 +608,46 @@ def event_scores(D, Mo, sl, hs, off, Rs, ts, thr2, f2, half):  # pragma: no cove
     for k in range(K):
         out[k], n_in[k] = event_score(D, Mo, sl, hs, off, Rs[k], ts[k], thr2, f2, half, inl)
     return out, n_in
+
+
+@jit
+def pose_bounds(JtJ, s2, R, t):  # pragma: no cover - compiled
+    """Covariance ``s2 (J'J)^-1`` (6, 6) of ``(delta, t)`` and its 3-sigma bounds: of the rotation
+    (degrees) and of the camera centre ``c = -R' t`` (``dc = -R' ([t]x delta + dt)``, world units);
+    ``inf`` (and an ``inf`` covariance) when ``J'J`` is singular, as ``pose_verdict``."""
+    w, V = np.linalg.eigh(JtJ)
+    cov = np.full((6, 6), np.inf)
+    if not (np.all(np.isfinite(w)) and w[0] > 1e-13 * max(w[5], 1e-300)):
+        return cov, np.inf, np.inf
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += V[i, k] * V[j, k] / w[k]
+            cov[i, j] = s2 * acc
+    Cr = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Cr[i, j] = cov[i, j]
+    rb = np.degrees(3.0 * np.sqrt(max(eigh3(Cr)[0][2], 0.0)))
+    # Jc = -R' [T | I] with T's rows e_i x t
+    T = np.zeros((3, 6))
+    T[0, 1], T[0, 2] = -t[2], t[1]
+    T[1, 0], T[1, 2] = t[2], -t[0]
+    T[2, 0], T[2, 1] = -t[1], t[0]
+    for i in range(3):
+        T[i, 3 + i] = 1.0
+    Jc = np.empty((3, 6))
+    for i in range(3):
+        for j in range(6):
+            Jc[i, j] = -(R[0, i] * T[0, j] + R[1, i] * T[1, j] + R[2, i] * T[2, j])
+    Cc = np.zeros((3, 3))
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for a in range(6):
+                for b in range(6):
+                    acc += Jc[i, a] * cov[a, b] * Jc[j, b]
+            Cc[i, j] = acc
+    tb = 3.0 * np.sqrt(max(eigh3(Cc)[0][2], 0.0))
+    return cov, rb, tb

@@ -204,16 +204,7 @@ class PoseEstimator:
                 reasons.append(f"residual: the events lie {ratio:.1f} times farther from the projected lines than "
                                f"the event-plane fits' noise")
         s2 = max(s2_pose, s2_fit if dof_fit > 0 else 0.0, SIGMA_FLOOR**2)
-        w, V = np.linalg.eigh(JtJ)
-        if not np.all(np.isfinite(w)) or w[0] <= 1e-13 * max(w[-1], 1e-300):
-            cov = np.full((6, 6), np.inf)
-            rb = tb = math.inf
-        else:
-            cov = s2 * (V / w) @ V.T
-            rb = float(np.degrees(3.0 * np.sqrt(max(np.linalg.eigvalsh(cov[:3, :3])[-1], 0.0))))
-            tx = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])  # rows e_i x t
-            Jc = -R.T @ np.concatenate([tx, np.eye(3)], axis=1)
-            tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(Jc @ cov @ Jc.T)[-1], 0.0)))
+        cov, rb, tb = _kernels.pose_bounds(JtJ, s2, R, t)
         if not rb <= ROTATION_BOUND_DEG:
             reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
                            "degenerate or too few events)")
