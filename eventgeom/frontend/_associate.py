@@ -102,8 +102,8 @@ def project_segments(line_map: LineMap, camera: PinholeCamera, pose: Pose, veloc
     return A, B, valid
 
 
-def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Velocity, t0: float, tk: Array,
-           near: float, A: Array, B: Array, cov: Array | None, gate_px: float, k_sigma: float) -> Array:
+def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Velocity, t0: float, ta: float,
+           tb: float, near: float, A: Array, B: Array, cov: Array | None, gate_px: float, k_sigma: float) -> Array:
     """Per-interval gates (K-1, L): ``sqrt(gate_px^2 + (k_sigma * std)^2)``, ``std`` the larger
     propagated endpoint std (px) at the interval's two knots (first order, finite differences)."""
     K, L = A.shape[:2]
@@ -115,7 +115,7 @@ def _gates(line_map: LineMap, camera: PinholeCamera, pose: Pose, velocity: Veloc
     P, Q = (np.ascontiguousarray(X) for X in line_map.endpoints)
     Kc = camera.K
     kc = np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]])
-    tau = np.ascontiguousarray(tk - float(t0))
+    tau = np.linspace(ta, tb, K) - float(t0)
     Aj, Bj, vj = np.empty((K, L, 2)), np.empty((K, L, 2)), np.empty((K, L), np.bool_)
     c, s = np.cos(eps), np.sin(eps)
     for j in range(n):
@@ -150,10 +150,12 @@ def _decide(ev: tuple, tab: Any, grid: tuple | None, ta: float, inv_dt: float, A
     (compiled), polarity, likelihood and ratio test."""
     x, y, p, t = ev
     N = t.shape[0]
-    l1, l2 = np.full(N, -1, np.int64), np.full(N, -1, np.int64)
-    d1, d2 = np.full(N, np.inf), np.full(N, np.inf)
     n_seg, on_seg = np.zeros(L, np.int64), np.zeros(L, np.int64)
-    if grid is not None:
+    if grid is None:
+        l1, l2 = np.full(N, -1, np.int64), np.full(N, -1, np.int64)
+        d1, d2 = np.full(N, np.inf), np.full(N, np.inf)
+    else:  # every entry is written by the compiled pass
+        l1, l2, d1, d2 = np.empty(N, np.int64), np.empty(N, np.int64), np.empty(N), np.empty(N)
         x0, y0, cell, nx, ny = grid
         start, items = _kernels.build_grid(A, B, vis, gate, x0, y0, cell, nx, ny)
         _kernels.assign(x, y, p, t, tab.uv, tab.width, ta, inv_dt,
@@ -309,8 +311,7 @@ def associate(events: EventArray, camera: PinholeCamera, line_map: LineMap, pose
         pose.R, pose.t, velocity.omega, velocity.v, ta, tb, t0, P, Q,
         np.array([Kc[0, 0], Kc[0, 1], Kc[0, 2], Kc[1, 1], Kc[1, 2]]), float(near), float(max_interp_px),
         0.5 * float(cell_px), float(camera.width), float(camera.height), 4.0 * float(gate_px), MAX_KNOTS)
-    tk = np.linspace(ta, tb, K)
-    gate = _gates(line_map, camera, pose, velocity, t0, tk, near, A, B, cov, gate_px, k_sigma)
+    gate = _gates(line_map, camera, pose, velocity, t0, ta, tb, near, A, B, cov, gate_px, k_sigma)
     n_visible = int(np.count_nonzero(vis.any(axis=0)))
     grid = None
     if N and n_visible:
