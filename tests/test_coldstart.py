@@ -111,6 +111,8 @@ def test_bad_input():
         cold_start(ev, PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5), m)
     with pytest.raises(ValueError, match="options"):
         cold_start(ev, cam, m, options={"time_budget": 1.0})
+    with pytest.raises(ValueError, match="rng"):
+        cold_start(ev, cam, m, rng=0)
     with pytest.raises(ValueError, match="time_budget"):
         ColdStartOptions(time_budget=0.0)
     with pytest.raises(ValueError, match="min_coverage"):

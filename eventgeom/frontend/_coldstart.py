@@ -358,8 +358,8 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
     Raises
     ------
     ValueError
-        Events not an :class:`EventArray`, unsorted or off the sensor; a camera without a size; bad
-        options.
+        Events not an :class:`EventArray`, unsorted or off the sensor; a camera without a size;
+        ``line_map`` not a :class:`LineMap`; bad ``options``, ``rng`` or ``prior_pose``.
     DegenerateError
         A map of fewer than three segments.
     """
@@ -369,6 +369,8 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         raise ValueError(f"options must be ColdStartOptions, found {type(opt).__name__}")
     if not isinstance(line_map, LineMap):
         raise ValueError(f"line_map must be a LineMap, found {type(line_map).__name__}")
+    if rng is not None and not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator or None, found {type(rng).__name__}")
     if prior_pose is not None and not isinstance(prior_pose, Pose):
         raise ValueError(f"prior_pose must be a Pose or None, found {type(prior_pose).__name__}")
     if len(line_map) < 3:
