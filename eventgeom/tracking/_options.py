@@ -19,9 +19,9 @@ class TrackOptions:
         Longest tracking window (s); one pose and velocity per window, at its middle.
     window_angle_deg : float or None
         Windows shorten so that the predicted rotation over one is at most this (deg; at the predicted
-        speed plus its standard deviation): the
-        constant-velocity model stays within a pixel at high speed and each window holds about the
-        same number of events; None: every window is ``window`` long.
+        speed plus its standard deviation): the constant-velocity model stays within a pixel at high
+        speed and each window holds about the same number of events; None: every window is ``window``
+        long.
     window_events : int
         A window is at least long enough to hold this many events (within ``window`` and the
         acceleration limit): slow motion fires few events.
@@ -59,6 +59,7 @@ class TrackOptions:
         acceleration standard deviations; the angular one is raised to ``accel_margin`` times the
         running estimate of the acceleration.
     accel_margin : float
+        See ``angular_accel``.
     init_sigma_deg, init_sigma_t, init_sigma_omega, init_sigma_v : float
         Standard deviations of a given initial pose (deg, map unit) and velocity (rad/s, map unit/s;
         used when no initial velocity is given, else a tenth of them).
