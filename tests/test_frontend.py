@@ -249,7 +249,7 @@ def test_plane_fits_reject_outliers():
     n_true = np.array([0.3, -0.8, 0.2])
     n_true /= np.linalg.norm(n_true)
     starts, hs = [0], []
-    for k in (60, 200, 1500):  # the last beyond the IRLS sample (512): robust weights from a subsample
+    for k in (60, 200, 1500):  # the last beyond the IRLS sample (256): robust weights from a subsample
         xy = rng.uniform(-0.3, 0.3, (k, 2))
         # points on the plane n . (x, y, 1) = 0 plus 1 px noise at f = 500, then 20 % outliers
         y = -(n_true[0] * xy[:, 0] + n_true[2]) / n_true[1] + rng.normal(0, 1 / 500, k)

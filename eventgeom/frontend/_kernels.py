@@ -14,7 +14,7 @@ import numpy as np
 from ..solvers._kernels import eigh3, jit
 
 STATUS_ASSIGNED, STATUS_CLUTTER, STATUS_AMBIGUOUS = 0, 1, 2
-IRLS_SAMPLE = 512  #: the robust (IRLS) iterations of a slice fit run on a regular sample of at most this many events
+IRLS_SAMPLE = 256  #: the robust (IRLS) iterations of a slice fit run on a regular sample of at most this many events
 
 
 @jit
