@@ -1,7 +1,7 @@
 """Front-end: raw events -> :class:`~eventgeom.Observations` given a predicted pose.
 
 * :func:`event_bearings` / :func:`pixel_table` — undistorted bearings of raw events (per-pixel table);
-* :func:`associate` — each event to the nearest projected segment at its own time (gated, ratio test);
+* :func:`associate` — each event to the nearest projected segment at its own time (gated, likelihood test);
 * :func:`build_observations` — slices per line (and time), robust event-plane fits, ``Observations``;
 * :func:`process_window` — both in one call, with a :class:`FrontendReport`;
 * :func:`cold_start` — the pose from raw events with no prior (:class:`ColdStartResult`).
