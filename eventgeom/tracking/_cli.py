@@ -120,7 +120,7 @@ def register_cli(subparsers: Any) -> None:
     p.add_argument("--init-velocity", default=None, help="'wx wy wz vx vy vz' (rad/s, map unit/s, camera frame)")
     p.add_argument("--t-start", type=nonnegative_float, default=None,
                    help="time (s) of the initial pose (default: the TUM row's, else the first event's)")
-    p.add_argument("--window", type=positive_float, default=None, help="longest window (s), default 0.005")
+    p.add_argument("--window", type=positive_float, default=None, help="longest window (s), default 0.02")
     p.add_argument("--width", type=positive_int, default=None, help="sensor width (px) if not in the event file")
     p.add_argument("--height", type=positive_int, default=None, help="sensor height (px)")
     p.add_argument("--out", required=True, help="TUM file to write")

@@ -67,6 +67,8 @@ class TrackOptions:
         After coasting this long (s) the track is lost: no pose is reported until re-initialised.
     max_coast_sigma_deg : float
         Lost as soon as the predicted rotation standard deviation exceeds this (deg).
+    cold_start_window : float
+        Window length (s) while lost: the cold start's (a short window keeps fast motion sharp).
     cold_start_every : float
         While lost, a cold start is tried on at most one window every this many seconds.
     prior : {"velocity", "state", "none"}
@@ -79,7 +81,7 @@ class TrackOptions:
         Gauss-Newton steps of the joint refinement.
     """
 
-    window: float = 0.005
+    window: float = 0.02
     window_angle_deg: float | None = 1.0
     window_events: int = 1500
     accel_angle_deg: float = 0.25
@@ -105,6 +107,7 @@ class TrackOptions:
     init_sigma_v: float = 0.2
     lost_after: float = 0.03
     max_coast_sigma_deg: float = 3.0
+    cold_start_window: float = 0.005
     cold_start_every: float = 0.0
     prior: str = "velocity"
     sigma_px: float = 1.0

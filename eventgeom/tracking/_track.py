@@ -340,7 +340,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
     a, i0 = t_start, int(np.searchsorted(events.t, t_start, side="left"))
     nan3 = np.full(3, np.nan)
     while True:
-        w = opt.window
+        w = opt.window if state is not None else min(opt.window, opt.cold_start_window)
         if state is not None and opt.window_angle_deg is not None:
             sd = math.sqrt(max(float(np.linalg.eigvalsh(state[2][6:9, 6:9])[-1]), 0.0))
             speed = float(np.degrees(np.linalg.norm(state[1].omega) + sd))  # an unknown speed shortens too
