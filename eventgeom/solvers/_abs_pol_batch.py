@@ -27,7 +27,6 @@ from ._abs_pol import (
     _sigma2,
     _slice_arrays,
 )
-from ._numba.abs_pol import p3l_rotations_batch
 
 __all__ = ["abs_pol_batch", "abs_pol_minimal_batch", "abs_pol_minimal_rotations", "stack_problems"]
 
@@ -165,6 +164,8 @@ def abs_pol_minimal_rotations(lines: Lines3D, obs: Observations, slices: Any) ->
     count : ndarray of int, shape (B,)
         Real solutions of each sample (0 to 8; 0 for a degenerate triple, e.g. parallel lines).
     """
+    from ._numba.abs_pol import p3l_rotations_batch  # numba on first use (docs/architecture.md)
+
     idx = np.asarray(slices)
     _batch_check(lines, obs, idx, "abs_pol_minimal_rotations")
     return p3l_rotations_batch(np.ascontiguousarray(lines.d, dtype=float), np.ascontiguousarray(obs.slice_line),
