@@ -91,7 +91,7 @@ class ColdStartOptions:
     """
 
     target_events: int = 6000
-    max_window: float = 0.01
+    max_window: float = 0.005
     max_events: int = 6000
     band_px: float = 2.5
     min_support: int = 20
