@@ -6,7 +6,7 @@ velocity; per window the tracker's rotation error beside the floor (joint least 
 on the truly-labelled events of the same window). Then blackout runs: no events for 200 ms, re-acquired
 (a measured pose within 1 deg) how long after events resume. Targets: no divergence; median rotation
 error <= 1.5x the floor; re-acquired within 100 ms; >= 1 M events/s end to end (wall and CPU time of
-``track`` alone, printed side by side: the machine may be shared).
+``track`` alone, printed side by side: other load inflates the wall time).
 
 Usage::
 

@@ -1,7 +1,7 @@
 """Compiled loop of the tracker's joint refinement: Huber-weighted normal equations in one pass.
 
-(Small dense products through a multi-threaded BLAS cost more in thread hand-offs than in arithmetic
-on a shared machine; this loop does not call BLAS.)
+(Small dense products through a multi-threaded BLAS can cost more in thread hand-offs than in
+arithmetic; this loop does not call BLAS.)
 """
 
 from __future__ import annotations
