@@ -120,6 +120,10 @@ def test_bad_input():
     empty = ev.select(np.zeros(0, np.int64))
     r = cold_start(empty, cam, m)
     assert not r.found and "no events" in r.reason
+    gap = EventArray(np.r_[ev.t[:100], ev.t[-100:] + 1.0], np.r_[ev.x[:100], ev.x[-100:]],
+                     np.r_[ev.y[:100], ev.y[-100:]], np.r_[ev.p[:100], ev.p[-100:]])
+    r = cold_start(gap, cam, m)
+    assert not r.found and "middle" in r.reason
     few = ev.select(np.arange(20))
     r = cold_start(few, cam, m)
     assert not r.found and "events" in r.reason

@@ -389,6 +389,8 @@ def cold_start(events: EventArray, camera: PinholeCamera, line_map: LineMap, *,
         c = int(np.searchsorted(t, mid))
         i0 = max(i0, c - opt.target_events // 2)
         i1 = min(i1, i0 + opt.target_events)
+    if i1 <= i0:  # a gap in the stream around its middle
+        return _fail(f"no events within {opt.max_window} s of the middle of the stream ({mid!r} s)", mid, start)
     ta, tb = float(t[i0]), float(t[i1 - 1])
     ev = events.select(np.arange(i0, i1))
     t0 = 0.5 * (ta + tb)
