@@ -19,7 +19,7 @@ from ..solvers._kernels import eigh3, jit
 from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
 __all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "sample_candidates",
-           "pose_search", "pose_gauss_newton", "event_score", "event_scores",
+           "pose_search", "screen_forms", "pose_gauss_newton", "event_score", "event_scores",
            "pair_tables", "slice_means", "verdict_terms", "pose_bounds"]
 
 
@@ -246,18 +246,19 @@ def _degenerate(li, par, cop, dn, tol):  # pragma: no cover - compiled
 
 
 @jit
-def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
-                half, screen, best_score, min_in):  # pragma: no cover - compiled
+def pose_search(u, n_want, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
+                half, best_score, min_in, margin):  # pragma: no cover - compiled
     """One batch of the robust pose search: ``n_want`` minimal samples drawn from the uniform numbers
     ``u`` (M, 3) over ``pool`` (usable slices; triples repeating a line are redrawn), degenerate
     triples skipped, every real rotation of :func:`p3l_rotations` with its sample's translation
     scored as :func:`event_score` (events grouped by slice: ``hs``, ``off``), where slices failing the
-    orthogonality screen
-    ``(n . a)^2 <= screen thr2 / f2 cnt |W' a|^2`` count as outliers without their pixel distances;
+    orthogonality screen ``a' Q_s a <= 0`` (``a = R d_s``, ``Ds`` (S, 3) the slices' line directions,
+    ``Q`` (S, 3, 3) from :func:`screen_forms`) count as outliers without their pixel distances (the
+    screen stops once their share reaches the bound);
     a candidate is dropped as soon as its score (from that lower bound on) reaches
-    ``min(best_score, batch best)``; returns after the first sample whose best beats ``best_score``
-    (the caller optimises it locally and goes on); candidates with fewer than ``min_in`` inlier slices
-    are ignored. Returns the best ``R, t, score, n_in`` and the counts ``drawn, skipped, tried``
+    ``min(best_score + margin, batch best)``; returns after the first sample with a candidate that
+    beats ``best_score`` with at least ``min_in`` inlier slices, or comes within ``margin`` of it with
+    at least ``min_in + 1`` (a near miss: the caller optimises it locally and goes on). Returns the best ``R, t, score, n_in`` and the counts ``drawn, skipped, tried``
     (candidates scored) and ``screened`` (rejected by the bound)."""
     S = sl.shape[0]
     P = pool.shape[0]
@@ -274,7 +275,6 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
     best = np.inf
     best_n = 0
     drawn = skipped = tried = screened = 0
-    thr2n = screen * thr2 / f2
     r = 0
     while drawn < n_want and r < u.shape[0]:
         for k in range(3):
@@ -294,23 +294,23 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
         nr = _p3l(n3, d3, Rk, work, iwork)
         for q in range(nr):
             R = Rk[q]
-            bound = min(best, best_score)
+            bound = min(best, best_score + margin)
             lb = 0.0
+            r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+            r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+            r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
             for s in range(S):  # orthogonality screen: slices that cannot be pixel inliers
-                ok_s[s] = False
-                if cnt[s] <= 0.0:
-                    continue
-                d = D[sl[s]]
-                a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
-                a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
-                a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
-                o = N[s, 0] * a0 + N[s, 1] * a1 + N[s, 2] * a2
-                w0 = W[s, 0, 0] * a0 + W[s, 1, 0] * a1 + W[s, 2, 0] * a2
-                w1 = W[s, 0, 1] * a0 + W[s, 1, 1] * a1 + W[s, 2, 1] * a2
-                if o * o > thr2n * cnt[s] * (w0 * w0 + w1 * w1):
+                d0, d1, d2 = Ds[s, 0], Ds[s, 1], Ds[s, 2]
+                a0 = r00 * d0 + r01 * d1 + r02 * d2
+                a1 = r10 * d0 + r11 * d1 + r12 * d2
+                a2 = r20 * d0 + r21 * d1 + r22 * d2
+                q = (Q[s, 0, 0] * a0 * a0 + Q[s, 1, 1] * a1 * a1 + Q[s, 2, 2] * a2 * a2
+                     + 2.0 * (Q[s, 0, 1] * a0 * a1 + Q[s, 0, 2] * a0 * a2 + Q[s, 1, 2] * a1 * a2))
+                ok_s[s] = not q > 0.0
+                if not ok_s[s]:
                     lb += thr2 * cnt[s]
-                else:
-                    ok_s[s] = True
+                    if lb >= bound:
+                        break
             if lb >= bound:
                 screened += 1
                 continue
@@ -328,13 +328,25 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, W, hs, off, cnt, par, cop, dn,
                 n_in += ok
                 if sc >= bound:
                     break
-            if sc < best and n_in >= min_in:
+            need = min_in if sc < best_score else min_in + 1
+            if sc < best and n_in >= need:
                 best, best_n = sc, n_in
                 best_R[:, :] = R
                 best_t[:] = t
-        if best < best_score:  # a new best overall: back to the caller for its local optimisation
+        if best < best_score + margin:  # a new best or a near miss: back to the caller for its LO
             break
     return best_R, best_t, best, best_n, drawn, skipped, tried, screened
+
+
+def screen_forms(N, W, cnt, thr2, f2, screen):
+    """Quadratic forms (S, 3, 3) of the orthogonality screen of :func:`pose_search`:
+    ``Q_s = n_s n_s' - screen thr2 / f2 cnt_s W_s W_s'`` (``W_s`` (3, 2) the first two columns of the
+    slice's event-scatter frame), so ``a' Q_s a > 0`` iff ``(n . a)^2 > screen thr2 / f2 cnt |W' a|^2``;
+    slices without events get ``-I`` (never screened out, their share is zero)."""
+    W2 = W[:, :, :2]
+    Q = N[:, :, None] * N[:, None, :] - (screen * thr2 / f2) * cnt[:, None, None] * np.einsum("sik,sjk->sij", W2, W2)
+    Q[cnt <= 0] = -np.eye(3)
+    return np.ascontiguousarray(Q)
 
 
 @jit

@@ -48,6 +48,9 @@ GN_STEPS = 6
 #: ``(n . R d)^2 > SCREEN thr^2 / f^2 k |W' R d|^2`` cannot be a pixel inlier (first-order bound of the
 #: event-plane normal's deviation for ``k`` events within ``thr``: factor 2, times 4 for margin).
 SCREEN = 8.0
+#: Near misses also get a local optimisation: a candidate with one inlier slice beyond its sample scoring
+#: within this many outlier slices' worth (``thr^2`` times the mean events per slice) of the best so far.
+LO_MARGIN_SLICES = 2.0
 
 
 class PoseEstimator:
@@ -82,9 +85,12 @@ class PoseEstimator:
         self.Mo = np.ascontiguousarray(lines.m, dtype=float)
         self.N = np.ascontiguousarray(obs.slice_normal, dtype=float)
         self.sl = np.ascontiguousarray(obs.slice_line, dtype=np.int64)
+        self.Ds = np.ascontiguousarray(self.D[self.sl])
+        self.Q = _kernels.screen_forms(self.N, W, self.cnt, self.thr2, self.f2, SCREEN)
         self._args = (lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing)
         self._pair_tables()
         self.n_pool_lines = int(np.unique(self.sl[self.pool]).size)
+        self.lo_margin = LO_MARGIN_SLICES * self.thr2 * float(np.mean(self.cnt[self.pool])) if self.pool.size else 0.0
 
     def draw_samples(self, rng: np.random.Generator, n: int) -> tuple[NDArray[np.int64], int]:
         """Triples of usable slices of distinct lines; triples of parallel or concurrent lines are skipped."""
@@ -145,15 +151,15 @@ class PoseEstimator:
         for _ in range(20):  # redraws of triples repeating a line: a few rounds suffice
             u = rng.random((2 * (n - drawn) + 8, 3))
             R, t, sc, n_in, dr, sk, tr, _ = _kernels.pose_search(
-                u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.W, self.hs, self.off, self.cnt,
-                self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, 0.5, SCREEN,
-                min(best_score, best_s), self.sample_size)
+                u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.Q, self.Ds, self.hs, self.off,
+                self.cnt, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, 0.5,
+                min(best_score, best_s), self.sample_size, self.lo_margin)
             drawn, skipped, tried = drawn + dr, skipped + sk, tried + tr
             if sc < best_s:
                 best, best_s, best_n = (R, t), sc, n_in
-            if drawn >= n or best_s < best_score:
+            if drawn >= n or best_s < best_score + self.lo_margin:
                 break
-        if drawn < n and not best_s < best_score:  # the redraws ran out: count the rest as skipped
+        if drawn < n and not best_s < best_score + self.lo_margin:  # the redraws ran out: count the rest as skipped
             skipped, drawn = skipped + (n - drawn), n
         return best, best_s, best_n, drawn, skipped, tried
 

@@ -185,6 +185,7 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         if np.isfinite(s0):
             local_opt(prior, s0, inl0)
     search = getattr(estimator, "search_batch", None)
+    margin = float(getattr(estimator, "lo_margin", 0.0))  # near misses of the fused search, optimised too
     limit = opt.max_iterations
     if out.model is not None:
         limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
@@ -199,7 +200,7 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
             out.iterations += drawn
             out.models_skipped += skipped
             out.models_tried += tried
-            if model is None or not (best < out.score and n_best >= k):
+            if model is None or not (best < out.score + margin and n_best >= k):
                 continue
         else:
             samples, skipped = estimator.draw_samples(gen, want)
