@@ -160,6 +160,19 @@ def test_tracker_on_the_real_slice_is_scored(rec, wmap):
         pipeline.run_tracker(rec, wmap, 0.02, start="nowhere")
 
 
+def test_tracker_follows_the_real_slice_from_the_truth_and_from_nothing(rec, wmap):
+    """TrackOptions.sparse() on the real 0.5 s: measured 0.75 deg / 1.03 cm from the truth (no window lost) and
+    0.72 deg / 0.91 cm cold (locked on in the first 100 ms window); bounds a little above, as the map's own
+    bias (~0.5 deg) dominates."""
+    for start, lock in (("truth", 0.0), ("cold", 0.1)):
+        tr = pipeline.run_tracker(rec, wmap, 0.02, start=start)
+        s = tr.summary()
+        assert s["lost"] == 0, (start, s)
+        assert tr.lock_on <= lock + 1e-9
+        assert np.nanmedian(tr.rot_deg) < 0.85 and np.nanmedian(tr.centre_cm) < 1.2, start
+        assert np.nanmax(tr.rot_deg) < 2.5, start
+
+
 def test_chain_started_by_the_cold_start(rec, wmap):
     r = pipeline.run_sequence(rec, wmap, 0.02, association="cold", methods=("refined",), end=0.3)
     m = r.method_index("refined")

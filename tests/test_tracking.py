@@ -265,3 +265,16 @@ def test_tracking_runs_are_cached(tmp_path, monkeypatch):
     assert len(files) == 1
     again = tracking_runs(n_runs=2, duration=0.06, fast=True, speeds=(300.0,))
     assert len(again) == len(df) and np.allclose(again["rot_err_deg"], df["rot_err_deg"], equal_nan=True)
+
+
+def test_sparse_options_and_front_end_keywords_are_checked():
+    from eventgeom import TrackOptions
+    from eventgeom.frontend import ColdStartOptions
+
+    o = TrackOptions.sparse(gate_px=2.0)
+    assert o.gate_px == 2.0 and o.slice_options["min_events"] == 3 and o.associate_options == {"ambiguity_odds": 1.0}
+    assert isinstance(o.cold_start_options, ColdStartOptions) and o.cold_start_options.max_window == 0.1
+    with pytest.raises(ValueError, match="slice_options"):
+        TrackOptions(slice_options=[("min_events", 3)])
+    with pytest.raises(ValueError, match="associate_options"):
+        TrackOptions(associate_options="gate_px=2")

@@ -463,6 +463,8 @@ def run_tracker(rec: EcdRecording, wmap: Any, width: float, *, start: str = "tru
     ``start="truth"``: initial pose = the ground truth (with the map's offset) at the first event inside
     the ground truth's span, zero initial velocity; ``"cold"``: no initial pose (the tracker's cold start).
     The ground truth is used only to score. ``t_start``, ``t_end`` (s): limit the events further.
+    ``options``: default :meth:`TrackOptions.sparse() <eventgeom.TrackOptions.sparse>` (this 240 x 180 sensor
+    fires 3-10 events per edge per 20 ms here).
 
     Raises
     ------
@@ -474,6 +476,10 @@ def run_tracker(rec: EcdRecording, wmap: Any, width: float, *, start: str = "tru
 
     if start not in ("truth", "cold"):
         raise ValueError(f"start must be 'truth' or 'cold', found {start!r}")
+    if options is None:
+        from ..tracking import TrackOptions
+
+        options = TrackOptions.sparse()
     recc = rec.with_camera_offset(wmap.camera_offset)
     lo, hi = recc.trajectory.time_range
     ev = rec.events.between(max(lo, -math.inf if t_start is None else float(t_start)),

@@ -91,7 +91,7 @@ def _rel_pct(x: Array, ref: Array) -> Array:
 
 def track_rendered(stream: RenderedStream, camera: Any, line_map: Any, window: float, *, options: Any = None,
                    progress: bool = False) -> tuple[Any, Any]:
-    """:func:`eventgeom.track` over ``stream`` from the renderer's pose at the first event, zero velocity.
+    """:func:`eventgeom.track` over ``stream`` from the renderer's pose and velocity at the first event.
 
     Returns
     -------
@@ -113,7 +113,8 @@ def track_rendered(stream: RenderedStream, camera: Any, line_map: Any, window: f
     traj = stream.trajectory
     t_first = float(ev.t[0])
     cpu, wall = time.process_time(), time.perf_counter()
-    tr = track(ev, camera, line_map, initial_pose=traj.pose_at(t_first), window=window, options=options,
+    tr = track(ev, camera, line_map, initial_pose=traj.pose_at(t_first),
+               initial_velocity=traj.velocity_at(t_first, smoothing=0.01), window=window, options=options,
                progress=progress, t_start=t_first)
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
     ts = np.asarray(tr.times, float)

@@ -79,6 +79,12 @@ class TrackOptions:
         Event noise (px) weighting the events against the prior.
     max_steps : int
         Gauss-Newton steps of the joint refinement.
+    cold_start_options : ColdStartOptions, optional
+        Of :func:`eventgeom.frontend.cold_start` (e.g. ``max_window`` for a sparse sensor).
+    associate_options, slice_options : dict, optional
+        Further keywords of :func:`eventgeom.frontend.associate` (e.g. ``ambiguity_odds``) and of
+        :func:`eventgeom.frontend.build_observations` (``min_events``, ``min_length_px``, ``min_elongation``:
+        a sparse sensor or a slow camera fires 3-10 events per edge per window, below the defaults).
     """
 
     window: float = 0.02
@@ -112,11 +118,20 @@ class TrackOptions:
     prior: str = "velocity"
     sigma_px: float = 1.0
     max_steps: int = 3
+    cold_start_options: Any = None
+    associate_options: dict | None = None
+    slice_options: dict | None = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if (f.name == "window_angle_deg" and v is None) or f.name == "prior":
+                continue
+            if f.name == "cold_start_options":
+                continue  # checked by cold_start itself
+            if f.name in ("associate_options", "slice_options"):
+                if v is not None and not isinstance(v, dict):
+                    raise ValueError(f"TrackOptions.{f.name} must be a dict of keywords or None, found {v!r}")
                 continue
             if f.name in ("min_lines", "min_events", "max_steps", "window_events"):
                 if int(v) != v or v < 1:
@@ -132,6 +147,20 @@ class TrackOptions:
         for name in ("local_ratio", "min_inlier_ratio", "accel_smoothing"):
             if getattr(self, name) > 1:
                 raise ValueError(f"TrackOptions.{name} must be in (0, 1], found {getattr(self, name)!r}")
+
+    @classmethod
+    def sparse(cls, **changes: Any) -> TrackOptions:
+        """Options for streams with few events per edge (a 240 x 180 sensor, a slow camera: 3-10 events per
+        edge per 20 ms): slices of >= 3 events spanning >= 3 px (elongation >= 2), no likelihood ambiguity test
+        (it drops most events of a sparse edge), a 100 ms cold-start window, a prediction that assumes a slow
+        start (``init_sigma_omega`` 0.5 rad/s, ``angular_accel`` 30 rad/s^2, raised by the running estimate of
+        the acceleration). Measured on the real recording: ``notes/tracking.md``."""
+        from ..frontend import ColdStartOptions
+
+        base = dict(init_sigma_omega=0.5, angular_accel=30.0, cold_start_window=0.1,
+                    cold_start_options=ColdStartOptions(max_window=0.1), associate_options=dict(ambiguity_odds=1.0),
+                    slice_options=dict(min_events=3, min_length_px=3.0, min_elongation=2.0))
+        return cls(**{**base, **changes})
 
     def updated(self, **changes: Any) -> TrackOptions:
         """A copy with ``changes`` (validated)."""

@@ -132,10 +132,12 @@ class _Tracker:
         if 3.0 * sigma <= opt.narrow_sigma_px:  # a sharp prediction: one pass with a fixed, slightly wider gate
             gate = math.hypot(opt.gate_px, 3.0 * sigma)
             obs, rep = process_window(ev, self.camera, self.map, pose_p, vel_p, t0=c,
-                                      associate_options={"gate_px": gate})
+                                      associate_options={**(opt.associate_options or {}), "gate_px": gate},
+                                      slice_options=opt.slice_options)
         else:  # per-segment gates from the covariance, and the front-end's second pass on refitted lines
             obs, rep = process_window(ev, self.camera, self.map, pose_p, vel_p, t0=c, covariance=cov_p,
-                                      associate_options={"gate_px": opt.gate_px})
+                                      associate_options={**(opt.associate_options or {}), "gate_px": opt.gate_px},
+                                      slice_options=opt.slice_options)
         base = dict(n_used=obs.n_events, n_lines=int(rep.counts.get("lines", 0)), line_ids=rep.line_ids,
                     sigma_px=sigma)
         if not rep.ok:
@@ -204,7 +206,7 @@ class _Tracker:
         if fn is None:
             return None, None, COLD_START_UNAVAILABLE
         try:
-            res = fn(ev, self.camera, self.map, rng=self.rng)
+            res = fn(ev, self.camera, self.map, rng=self.rng, options=self.opt.cold_start_options)
         except DegenerateError as exc:
             return None, None, f"cold start: {exc}"
         if not res.found or res.pose is None:
@@ -340,7 +342,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
     a, i0 = t_start, int(np.searchsorted(events.t, t_start, side="left"))
     nan3 = np.full(3, np.nan)
     while True:
-        w = opt.window if state is not None else min(opt.window, opt.cold_start_window)
+        w = opt.window if state is not None else opt.cold_start_window
         if state is not None and opt.window_angle_deg is not None:
             sd = math.sqrt(max(float(np.linalg.eigvalsh(state[2][6:9, 6:9])[-1]), 0.0))
             speed = float(np.degrees(np.linalg.norm(state[1].omega) + sd))  # an unknown speed shortens too
