@@ -6,7 +6,8 @@ exactly ``round(fraction x 20)`` slices, chosen at random, are given a random ot
 generator of their own, so every method sees the same trials whatever it draws). On the same trials:
 :func:`eventgeom.robust.estimate_pose` (defaults) and PoseLib's ``estimate_absolute_pose_pnpl`` tuned
 (4 px, 100 iterations; :func:`eventgeom.experiments.baselines.poselib_pnpl`), and ours with PoseLib's
-sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``); beside them the oracle that knows
+sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``) and at confidence 0.9 and 0.9999
+(``rob-c.9``, ``rob-c4``; the default is 0.99); beside them the oracle that knows
 the right slices (``abs_pol(refine=True)`` on them). Success: <= 1 deg and
 <= 2 % translation; a result not found counts as a failure; in brackets the 95 % Wilson interval.
 Time: median wall and process-CPU time per call (CPU time is less sensitive to other processes
@@ -38,6 +39,8 @@ from eventgeom.solvers import abs_pol, abs_pol_minimal_batch  # noqa: E402
 from eventgeom.solvers._abs_pol_batch import abs_pol_minimal_rotations  # noqa: E402
 
 BUDGET_100 = RansacOptions(max_iterations=100)
+#: Ours at other confidence levels than the default (the adaptive sample count's setting).
+CONFIDENCES = {"rob-c.9": RansacOptions(confidence=0.9), "rob-c4": RansacOptions(confidence=0.9999)}
 
 
 def timed(fn, *args, **kw):
@@ -78,8 +81,8 @@ def main() -> None:
     print(head)
     for frac in args.fractions:
         crng = np.random.default_rng([args.seed, int(round(1000 * frac))])
-        rows: dict[str, list[tuple[float, float, float, float, bool, int]]] = {"oracle": [], "robust": [],
-                                                                                "rob-100": [], "poselib": []}
+        rows: dict[str, list[tuple[float, float, float, float, bool, int]]] = {
+            k: [] for k in ("oracle", "robust", "rob-100", *CONFIDENCES, "poselib")}
         for i, sc in enumerate(scenes):
             obs, good = corrupt(crng, sc.obs.window(0), len(sc.lines), frac)
             mrng = np.random.default_rng([args.seed, int(round(1000 * frac)), i])  # the methods' draws
@@ -100,6 +103,14 @@ def main() -> None:
             else:
                 er = et = np.inf
             rows["rob-100"].append((er, et, w, c, res.found, res.iterations))
+            for name, opt in CONFIDENCES.items():
+                res, w, c = timed(estimate_pose, sc.lines, obs, focal=sc.camera.fx, rng=mrng, options=opt)
+                if res.found:
+                    er = rotation_error_deg(sc.pose.R, res.model.R)
+                    et = translation_error_pct(sc.pose.t, res.model.t)
+                else:
+                    er = et = np.inf
+                rows[name].append((er, et, w, c, res.found, res.iterations))
             if have_pl:
                 (poses, info), w, c = timed(poselib_pnpl, sc.lines, obs, sc.camera, max_epipolar_error=4.0,
                                             ransac={"max_iterations": 100}, seed=int(mrng.integers(1 << 30)),
@@ -123,7 +134,7 @@ def main() -> None:
                   f"{bad:>11d} {np.median(er[fin]):>8.3f} {np.median(et[fin]):>7.3f} "
                   f"{1e3 * np.median(w):>8.2f} {1e3 * np.median(c):>7.2f} {np.median(it):>7.0f}")
         if "poselib" in med:
-            for name in ("robust", "rob-100"):
+            for name in ("robust", "rob-100", *CONFIDENCES):
                 print(f"{'':>5} {'ratio':>8} {name} / poselib time per call: {med[name][0] / med['poselib'][0]:.2f} "
                       f"(wall), {med[name][1] / med['poselib'][1]:.2f} (CPU)")
 

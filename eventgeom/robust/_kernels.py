@@ -19,7 +19,7 @@ from ..solvers._kernels import eigh3, jit
 from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
 __all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "sample_candidates",
-           "pose_search", "screen_forms", "pose_gauss_newton", "event_score", "event_scores",
+           "pose_search", "screen_forms", "pose_gauss_newton", "pose_local_opt", "event_score", "event_scores",
            "pair_tables", "slice_means", "verdict_terms", "pose_bounds"]
 
 
@@ -620,6 +620,45 @@ def event_scores(D, Mo, sl, hs, off, Rs, ts, thr2, f2, half):  # pragma: no cove
     for k in range(K):
         out[k], n_in[k] = event_score(D, Mo, sl, hs, off, Rs[k], ts[k], thr2, f2, half, inl)
     return out, n_in
+
+
+@jit
+def pose_local_opt(D, Mo, sl, G, hs, off, R, t, thr2, f2, half, focal, steps, rounds):  # pragma: no cover
+    """Local optimisation of one candidate: scored (:func:`event_score`), then up to ``rounds`` times
+    :func:`pose_gauss_newton` (``steps`` steps, pixels through ``focal``) on its inlier slices and
+    re-scored, kept while the score decreases, stopped when the inliers no longer change or span fewer
+    than 3 lines. Returns ``R, t, score, inl`` (S,) and the refinements run."""
+    S, L = sl.shape[0], D.shape[0]
+    inl = np.zeros(S, dtype=np.bool_)
+    inl2 = np.zeros(S, dtype=np.bool_)
+    seen = np.zeros(L, dtype=np.bool_)
+    score, _ = event_score(D, Mo, sl, hs, off, R, t, thr2, f2, half, inl)
+    R = R.copy()
+    t = t.copy()
+    n_ref = 0
+    for _ in range(rounds):
+        seen[:] = False
+        n_lines = 0
+        for s in range(S):
+            if inl[s] and not seen[sl[s]]:
+                seen[sl[s]] = True
+                n_lines += 1
+        if n_lines < 3:
+            break
+        R2, t2, _, _ = pose_gauss_newton(D, Mo, sl, G, inl, R, t, focal, steps)
+        n_ref += 1
+        s2, _ = event_score(D, Mo, sl, hs, off, R2, t2, thr2, f2, half, inl2)
+        if not s2 < score:
+            break
+        same = True
+        for s in range(S):
+            if inl2[s] != inl[s]:
+                same = False
+            inl[s] = inl2[s]
+        R, t, score = R2, t2, s2
+        if same:  # the same inliers: refining again returns the same optimum
+            break
+    return R, t, score, inl, n_ref
 
 
 @jit

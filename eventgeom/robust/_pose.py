@@ -28,7 +28,8 @@ from ..solvers._verdict import RESIDUAL_MAX, ROTATION_BOUND_DEG, SIGMA_FLOOR, TR
 from . import _kernels
 from ._ransac import DEFAULT_SEED, RansacOptions, RansacResult, ransac
 
-__all__ = ["PoseEstimator", "estimate_pose", "THRESHOLD_PX", "MIN_LINES_FOUND", "ROTATION_BOUND_FOUND_DEG"]
+__all__ = ["PoseEstimator", "estimate_pose", "THRESHOLD_PX", "MIN_LINES_FOUND", "ROTATION_BOUND_FOUND_DEG",
+           "CONFIDENCE"]
 
 Array = NDArray[np.float64]
 
@@ -51,6 +52,9 @@ SCREEN = 8.0
 #: Near misses also get a local optimisation: a candidate with one inlier slice beyond its sample scoring
 #: within this many outlier slices' worth (``thr^2`` times the mean events per slice) of the best so far.
 LO_MARGIN_SLICES = 2.0
+#: Default confidence of the adaptive sample count (when no ``options`` are given): 0.99, measured as
+#: successful as 0.9999 at 70 % wrong slices with half the samples (notes/robust.md).
+CONFIDENCE = 0.99
 
 
 class PoseEstimator:
@@ -190,6 +194,16 @@ class PoseEstimator:
                                                 np.array(model[1], dtype=float), self.focal, GN_STEPS)
         return R, t
 
+    def optimise(self, model: tuple[Array, Array], rounds: int
+                 ) -> tuple[tuple[Array, Array], float, NDArray[np.bool_], int]:
+        """:meth:`score_model`, then up to ``rounds`` of :meth:`refine_model` and re-scoring while the
+        score decreases (compiled, one call). Returns the model, its score, inlier slices (S,) and the
+        refinements run."""
+        R, t, sc, inl, n_ref = _kernels.pose_local_opt(
+            self.D, self.Mo, self.sl, self.G, self.hs, self.off, np.array(model[0], dtype=float),
+            np.array(model[1], dtype=float), self.thr2, self.f2, 0.5, self.focal, GN_STEPS, rounds)
+        return (R, t), float(sc), inl, int(n_ref)
+
     def verdict(self, model: tuple[Array, Array], inliers: NDArray[np.bool_]) -> dict[str, Any]:
         """The solvers' pose verdict (:func:`~eventgeom.solvers._verdict.pose_verdict`, same rules and
         constants) on the inlier slices, from compiled sums and the Gauss-Newton ``J'J`` of the local
@@ -251,7 +265,8 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
     threshold_px : float
         Inlier threshold of an event's distance to its projected line (pixels).
     options : RansacOptions, optional
-        Driver options; their ``threshold`` is replaced by ``threshold_px``.
+        Driver options; their ``threshold`` is replaced by ``threshold_px``. Default: the
+        :class:`RansacOptions` defaults with ``confidence`` :data:`CONFIDENCE` (0.99).
 
     Returns
     -------
@@ -269,7 +284,8 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
         Fewer than 3 distinct lines with events.
     """
     _check(lines, obs, threshold_px, focal, prior)
-    opt = RansacOptions(**{**(options or RansacOptions()).__dict__, "threshold": float(threshold_px)})
+    opt = RansacOptions(**{**(options or RansacOptions(confidence=CONFIDENCE)).__dict__,
+                           "threshold": float(threshold_px)})
     est = PoseEstimator(lines, obs, threshold_px, focal)
     if est.n_pool_lines < 3:
         raise DegenerateError("estimate_pose: fewer than 3 lines with slices whose events determine an event plane")

@@ -153,8 +153,10 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
     together (by the estimator's ``search_batch(rng, n, best_score) -> (model, score, n_inliers, drawn,
     skipped, scored)`` when it has one: draw, solve and score fused, up to the iteration limit or the
     first sample beating the best so far);
-    the best candidate of a batch that beats the best so far is refined on its inliers and re-scored
-    (``lo_rounds`` times, while it improves and its inliers change); the iteration count adapts to the
+    the best candidate of a batch that beats the best so far (or, with the estimator's ``lo_margin``,
+    comes within it) is refined on its inliers and re-scored (``lo_rounds`` times, while it improves
+    and its inliers change; by the estimator's ``optimise(model, rounds) -> (model, score, inliers,
+    refinements)`` when it has one); the iteration count adapts to the
     best inlier count. Returns a :class:`DriverOutput` (model None when no candidate had any inlier).
     """
     opt = options or RansacOptions()
@@ -162,7 +164,15 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
     n, k = estimator.num_data, estimator.sample_size
     out = DriverOutput(None, math.inf, np.zeros(n, bool))
 
+    fused = getattr(estimator, "optimise", None)  # score + local optimisation in one (compiled) call
+
     def local_opt(model: Model, score: float, inl: NDArray[np.bool_]) -> None:
+        if fused is not None:
+            model, score, inl, n_ref = fused(model, opt.lo_rounds)
+            out.refinements += n_ref
+            if score < out.score:
+                out.model, out.score, out.inliers = model, score, inl
+            return
         for _ in range(opt.lo_rounds):
             if np.count_nonzero(inl) < k:
                 break
@@ -217,8 +227,11 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
             if not (scores[i] < out.score and n_in[i] >= k):
                 continue
             model = tuple(x[i] for x in models)
-        s1, inl1 = estimator.score_model(model)
-        local_opt(model, s1, inl1)
+        if fused is not None:
+            local_opt(model, math.inf, out.inliers)
+        else:
+            s1, inl1 = estimator.score_model(model)
+            local_opt(model, s1, inl1)
         limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
                                    opt.min_iterations, opt.max_iterations)
     return out
