@@ -19,7 +19,7 @@ from ..solvers._kernels import eigh3, jit
 from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
 __all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "sample_candidates",
-           "pose_search", "screen_forms", "pose_gauss_newton", "pose_local_opt", "event_score", "event_scores",
+           "pose_search", "dynamic_limit", "screen_forms", "pose_gauss_newton", "pose_local_opt", "event_score", "event_scores",
            "pair_tables", "slice_means", "verdict_terms", "pose_bounds"]
 
 
@@ -246,20 +246,36 @@ def _degenerate(li, par, cop, dn, tol):  # pragma: no cover - compiled
 
 
 @jit
-def pose_search(u, n_want, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
-                half, best_score, min_in, margin):  # pragma: no cover - compiled
-    """One batch of the robust pose search: ``n_want`` minimal samples drawn from the uniform numbers
-    ``u`` (M, 3) over ``pool`` (usable slices; triples repeating a line are redrawn), degenerate
-    triples skipped, every real rotation of :func:`p3l_rotations` with its sample's translation
-    scored as :func:`event_score` (events grouped by slice: ``hs``, ``off``), where slices failing the
-    orthogonality screen ``a' Q_s a <= 0`` (``a = R d_s``, ``Ds`` (S, 3) the slices' line directions,
-    ``Q`` (S, 3, 3) from :func:`screen_forms`) count as outliers without their pixel distances (the
-    screen stops once their share reaches the bound);
-    a candidate is dropped as soon as its score (from that lower bound on) reaches
-    ``min(best_score + margin, batch best)``; returns after the first sample with a candidate that
-    beats ``best_score`` with at least ``min_in`` inlier slices, or comes within ``margin`` of it with
-    at least ``min_in + 1`` (a near miss: the caller optimises it locally and goes on). Returns the best ``R, t, score, n_in`` and the counts ``drawn, skipped, tried``
-    (candidates scored) and ``screened`` (rejected by the bound)."""
+def dynamic_limit(n_in, n_data, k, log_fail, lo, hi):  # pragma: no cover - compiled
+    """:func:`~eventgeom.robust._ransac.dynamic_iterations` compiled (``log_fail = log(1 - confidence)``)."""
+    if n_in < k or n_data < k:
+        return hi
+    p = 1.0
+    for i in range(k):
+        p *= (n_in - i) / (n_data - i)
+    if p >= 0.9999:
+        return lo
+    if p <= 1e-4:
+        return hi
+    return max(lo, min(hi, int(np.ceil(log_fail / np.log(1.0 - p)))))
+
+
+@jit
+def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
+                half, best_score, min_in, margin, focal, steps, rounds, log_fail, lo, hi):  # pragma: no cover
+    """The robust pose search: minimal samples drawn from the uniform numbers ``u`` (M, 3) over
+    ``pool`` (usable slices; triples repeating a line are redrawn) until ``done`` + drawn reaches
+    ``limit`` or ``u`` runs out; degenerate triples skipped; every real rotation of
+    :func:`p3l_rotations` with its sample's translation scored as :func:`event_score` (events grouped
+    by slice: ``hs``, ``off``), where slices failing the orthogonality screen ``a' Q_s a <= 0``
+    (``a = R d_s``, ``Ds`` (S, 3) the slices' line directions, ``Q`` (S, 3, 3) from
+    :func:`screen_forms`) count as outliers without their pixel distances (the screen stops once their
+    share reaches the bound); a candidate is dropped as soon as its score reaches the best so far plus
+    ``margin``. A candidate beating the best (>= ``min_in`` inlier slices), or a near miss within
+    ``margin`` of it with >= ``min_in + 1``, is optimised locally (:func:`pose_local_opt`); a new best
+    sets ``limit`` to :func:`dynamic_limit` of its inlier count. Returns the best ``R, t, score, n_in``
+    (score ``inf`` when nothing beat ``best_score``) and its inlier slices (S,), the counts ``drawn, skipped, tried`` (candidates
+    scored), ``screened`` (rejected by the bound), ``refinements`` and the final ``limit``."""
     S = sl.shape[0]
     P = pool.shape[0]
     smp = np.empty(3, dtype=np.int64)
@@ -272,11 +288,13 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop,
     ok_s = np.empty(S, dtype=np.bool_)
     best_R = np.eye(3)
     best_t = np.zeros(3)
-    best = np.inf
+    best_inl = np.zeros(S, dtype=np.bool_)
+    best = best_score
+    found = np.inf
     best_n = 0
-    drawn = skipped = tried = screened = 0
+    drawn = skipped = tried = screened = n_ref = 0
     r = 0
-    while drawn < n_want and r < u.shape[0]:
+    while done + drawn < limit and r < u.shape[0]:
         for k in range(3):
             smp[k] = pool[min(int(u[r, k] * P), P - 1)]
             li[k] = sl[smp[k]]
@@ -294,7 +312,7 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop,
         nr = _p3l(n3, d3, Rk, work, iwork)
         for q in range(nr):
             R = Rk[q]
-            bound = min(best, best_score + margin)
+            bound = best + margin
             lb = 0.0
             r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
             r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -304,9 +322,9 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop,
                 a0 = r00 * d0 + r01 * d1 + r02 * d2
                 a1 = r10 * d0 + r11 * d1 + r12 * d2
                 a2 = r20 * d0 + r21 * d1 + r22 * d2
-                q = (Q[s, 0, 0] * a0 * a0 + Q[s, 1, 1] * a1 * a1 + Q[s, 2, 2] * a2 * a2
-                     + 2.0 * (Q[s, 0, 1] * a0 * a1 + Q[s, 0, 2] * a0 * a2 + Q[s, 1, 2] * a1 * a2))
-                ok_s[s] = not q > 0.0
+                qf = (Q[s, 0, 0] * a0 * a0 + Q[s, 1, 1] * a1 * a1 + Q[s, 2, 2] * a2 * a2
+                      + 2.0 * (Q[s, 0, 1] * a0 * a1 + Q[s, 0, 2] * a0 * a2 + Q[s, 1, 2] * a1 * a2))
+                ok_s[s] = not qf > 0.0
                 if not ok_s[s]:
                     lb += thr2 * cnt[s]
                     if lb >= bound:
@@ -328,14 +346,21 @@ def pose_search(u, n_want, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop,
                 n_in += ok
                 if sc >= bound:
                     break
-            need = min_in if sc < best_score else min_in + 1
-            if sc < best and n_in >= need:
-                best, best_n = sc, n_in
-                best_R[:, :] = R
-                best_t[:] = t
-        if best < best_score + margin:  # a new best or a near miss: back to the caller for its LO
-            break
-    return best_R, best_t, best, best_n, drawn, skipped, tried, screened
+            if not ((sc < best and n_in >= min_in) or (sc < bound and n_in >= min_in + 1)):
+                continue
+            R2, t2, s2, inl2, nr2 = pose_local_opt(D, Mo, sl, G, hs, off, R, t, thr2, f2, half, focal, steps,
+                                                   rounds)
+            n_ref += nr2
+            if s2 < best:
+                best = found = s2
+                best_n = 0
+                for s in range(S):
+                    best_n += inl2[s]
+                    best_inl[s] = inl2[s]
+                best_R[:, :] = R2
+                best_t[:] = t2
+                limit = dynamic_limit(best_n, S, 3, log_fail, lo, hi)
+    return best_R, best_t, found, best_n, best_inl, drawn, skipped, tried, screened, n_ref, limit
 
 
 def screen_forms(N, W, cnt, thr2, f2, screen):

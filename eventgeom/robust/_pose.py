@@ -141,31 +141,35 @@ class PoseEstimator:
                                      np.ascontiguousarray(models[0]), np.ascontiguousarray(models[1]),
                                      self.thr2, self.f2, 0.5)
 
-    def search_batch(self, rng: np.random.Generator, n: int, best_score: float
-                     ) -> tuple[tuple[Array, Array] | None, float, int, int, int, int]:
-        """Up to ``n`` samples drawn, solved and scored in one compiled call (candidates whose lower
-        bound cannot beat ``best_score`` are not scored), stopping after the first sample that beats
-        ``best_score`` with at least ``sample_size`` inlier slices. Returns the best model (None if no
-        candidate), its score and inlier count, and the samples drawn, skipped and candidates scored."""
+    def search_batch(self, rng: np.random.Generator, n: int, best_score: float, done: int, options: RansacOptions
+                     ) -> tuple[tuple[Array, Array] | None, float, NDArray[np.bool_], int, int, int, int]:
+        """Up to ``n`` samples drawn, solved, scored and locally optimised in compiled calls (candidates
+        whose lower bound cannot come within :attr:`lo_margin` of the best are not scored; near misses
+        within it are optimised too), the count adapting to the best's inlier slices as the driver's
+        (``done`` samples already drawn, ``options``' confidence and bounds). Returns the best model
+        beating ``best_score`` (None if none), its score and inlier slices (S,), and the samples drawn,
+        skipped, candidates scored and refinements run."""
         if self.n_pool_lines < 3:
-            return None, math.inf, 0, n, n, 0
-        drawn = skipped = tried = 0
+            return None, math.inf, np.zeros(self.num_data, bool), n, n, 0, 0
+        drawn = skipped = tried = n_ref = 0
         best: tuple[Array, Array] | None = None
-        best_s, best_n = math.inf, 0
-        for _ in range(20):  # redraws of triples repeating a line: a few rounds suffice
-            u = rng.random((2 * (n - drawn) + 8, 3))
-            R, t, sc, n_in, dr, sk, tr, _ = _kernels.pose_search(
-                u, n - drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.Q, self.Ds, self.hs, self.off,
-                self.cnt, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2, self.f2, 0.5,
-                min(best_score, best_s), self.sample_size, self.lo_margin)
-            drawn, skipped, tried = drawn + dr, skipped + sk, tried + tr
+        best_s, best_inl = best_score, np.zeros(self.num_data, bool)
+        limit, stalls = done + n, 0
+        log_fail = math.log1p(-options.confidence)
+        while done + drawn < limit and stalls < 20:  # stalls: chunks of triples all repeating a line
+            u = rng.random((2 * min(limit - done - drawn, 128) + 8, 3))
+            R, t, sc, _, inl, dr, sk, tr, _, nr, limit = _kernels.pose_search(
+                u, limit, done + drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.Q, self.Ds,
+                self.hs, self.off, self.cnt, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2,
+                self.f2, 0.5, best_s, self.sample_size, self.lo_margin, self.focal, GN_STEPS, options.lo_rounds,
+                log_fail, options.min_iterations, options.max_iterations)
+            drawn, skipped, tried, n_ref = drawn + dr, skipped + sk, tried + tr, n_ref + nr
+            stalls = stalls + 1 if dr == 0 else 0
             if sc < best_s:
-                best, best_s, best_n = (R, t), sc, n_in
-            if drawn >= n or best_s < best_score + self.lo_margin:
-                break
-        if drawn < n and not best_s < best_score + self.lo_margin:  # the redraws ran out: count the rest as skipped
-            skipped, drawn = skipped + (n - drawn), n
-        return best, best_s, best_n, drawn, skipped, tried
+                best, best_s, best_inl = (R, t), sc, inl
+        if done + drawn < limit:  # the redraws ran out: count the rest as skipped
+            skipped, drawn = skipped + (limit - done - drawn), limit - done
+        return best, best_s, best_inl, drawn, skipped, tried, n_ref
 
     def event_inliers(self, model: tuple[Array, Array], slices: NDArray[np.bool_] | None = None
                       ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:

@@ -150,13 +150,12 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
     """LO-MSAC over ``estimator`` (protocol :class:`~._estimator.Estimator`).
 
     ``prior`` (a model) is scored first. Samples are drawn ``options.batch_size`` at a time and solved
-    together (by the estimator's ``search_batch(rng, n, best_score) -> (model, score, n_inliers, drawn,
-    skipped, scored)`` when it has one: draw, solve and score fused, up to the iteration limit or the
-    first sample beating the best so far);
-    the best candidate of a batch that beats the best so far (or, with the estimator's ``lo_margin``,
-    comes within it) is refined on its inliers and re-scored (``lo_rounds`` times, while it improves
-    and its inliers change; by the estimator's ``optimise(model, rounds) -> (model, score, inliers,
-    refinements)`` when it has one); the iteration count adapts to the
+    together; the best candidate of a batch that beats the best so far is refined on its inliers and
+    re-scored (``lo_rounds`` times, while it improves and its inliers change; by the estimator's
+    ``optimise(model, rounds) -> (model, score, inliers, refinements)`` when it has one). An estimator
+    with ``search_batch(rng, n, best_score, done, options) -> (model, score, inliers, drawn, skipped,
+    scored, refinements)`` runs all of it fused (draw, solve, score, optimise locally, adapt the count)
+    and returns its best when it beats ``best_score``; the iteration count adapts to the
     best inlier count. Returns a :class:`DriverOutput` (model None when no candidate had any inlier).
     """
     opt = options or RansacOptions()
@@ -195,7 +194,6 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         if np.isfinite(s0):
             local_opt(prior, s0, inl0)
     search = getattr(estimator, "search_batch", None)
-    margin = float(getattr(estimator, "lo_margin", 0.0))  # near misses of the fused search, optimised too
     limit = opt.max_iterations
     if out.model is not None:
         limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
@@ -204,14 +202,18 @@ def ransac(estimator: Estimator, options: RansacOptions | None = None, rng: np.r
         # the first batch no larger than min_iterations: an easy problem stops after it
         want = min(opt.batch_size if out.iterations else min(opt.batch_size, opt.min_iterations),
                    limit - out.iterations)
-        if search is not None:  # the estimator's fused (compiled) search: up to the limit or a new best
-            want = limit - out.iterations if out.iterations else want
-            model, best, n_best, drawn, skipped, tried = search(gen, want, out.score)
+        if search is not None:  # the estimator's fused (compiled) search, its local optimisation included
+            model, best, inl, drawn, skipped, tried, n_ref = search(gen, limit - out.iterations, out.score,
+                                                                     out.iterations, opt)
             out.iterations += drawn
             out.models_skipped += skipped
             out.models_tried += tried
-            if model is None or not (best < out.score + margin and n_best >= k):
-                continue
+            out.refinements += n_ref
+            if model is not None and best < out.score:
+                out.model, out.score, out.inliers = model, best, inl
+                limit = dynamic_iterations(int(np.count_nonzero(out.inliers)), n, k, opt.confidence,
+                                           opt.min_iterations, opt.max_iterations)
+            continue
         else:
             samples, skipped = estimator.draw_samples(gen, want)
             out.iterations += want
