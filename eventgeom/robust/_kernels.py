@@ -363,15 +363,23 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par,
     return best_R, best_t, found, best_n, best_inl, drawn, skipped, tried, screened, n_ref, limit
 
 
-def screen_forms(N, W, cnt, thr2, f2, screen):
+@jit
+def screen_forms(N, W, cnt, thr2, f2, screen):  # pragma: no cover - compiled
     """Quadratic forms (S, 3, 3) of the orthogonality screen of :func:`pose_search`:
-    ``Q_s = n_s n_s' - screen thr2 / f2 cnt_s W_s W_s'`` (``W_s`` (3, 2) the first two columns of the
-    slice's event-scatter frame), so ``a' Q_s a > 0`` iff ``(n . a)^2 > screen thr2 / f2 cnt |W' a|^2``;
-    slices without events get ``-I`` (never screened out, their share is zero)."""
-    W2 = W[:, :, :2]
-    Q = N[:, :, None] * N[:, None, :] - (screen * thr2 / f2) * cnt[:, None, None] * np.einsum("sik,sjk->sij", W2, W2)
-    Q[cnt <= 0] = -np.eye(3)
-    return np.ascontiguousarray(Q)
+    ``Q_s = n_s n_s' - screen thr2 / f2 cnt_s W_s W_s'`` (``W`` (S, 3, 2): the slices' event-scatter
+    frames), so ``a' Q_s a > 0`` iff ``(n . a)^2 > screen thr2 / f2 cnt |W' a|^2``; slices without
+    events get ``-I`` (never screened out, their share is zero)."""
+    S = N.shape[0]
+    Q = np.empty((S, 3, 3))
+    c = screen * thr2 / f2
+    for s in range(S):
+        for i in range(3):
+            for j in range(3):
+                if cnt[s] <= 0.0:
+                    Q[s, i, j] = -1.0 if i == j else 0.0
+                else:
+                    Q[s, i, j] = N[s, i] * N[s, j] - c * cnt[s] * (W[s, i, 0] * W[s, j, 0] + W[s, i, 1] * W[s, j, 1])
+    return Q
 
 
 @jit

@@ -321,5 +321,7 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
         return none(f"best pose's 3-sigma rotation bound {rb:.3g} deg exceeds {ROTATION_BOUND_FOUND_DEG} deg", detail)
     detail["reasons"] = verdict["reasons"]
     detail["covariance"] = verdict["covariance"]
-    return RansacResult(Pose(out.model[0], out.model[1]), sl, ev, out.score, reliable=verdict["reliable"],
+    # R: a minimal rotation or the prior times exp() updates, orthonormal to rounding
+    pose = Pose._unchecked(np.array(out.model[0], dtype=float), np.array(out.model[1], dtype=float))
+    return RansacResult(pose, sl, ev, out.score, reliable=verdict["reliable"],
                         detail=detail, **stats)
