@@ -224,6 +224,12 @@ def test_cli_tracks_a_small_file(tmp_path, capsys):
     C = -np.einsum("nji,nj->ni", Rt, tt)
     assert np.median(np.linalg.norm(pos - C, axis=1)) < 0.01  # ~1.5 m away: < 0.7 %
     assert (tmp_path / "w.csv").read_text().startswith("time,")
+    vel = tr.velocity_at(t0)  # the sparse preset assumes a slow start unless it is given the velocity
+    assert main(args + ["--sparse", "--init-velocity", " ".join(repr(float(v)) for v in (*vel.omega, *vel.v))]) == 0
+    capsys.readouterr()
+    times, pos, _ = read_tum(out)
+    Rt, tt = tr.poses_at(np.minimum(times, tr.time_range[1]))
+    assert len(times) > 10 and np.median(np.linalg.norm(pos + np.einsum("nji,nj->ni", Rt, tt), axis=1)) < 0.01
     # user errors: one line, exit status 2
     assert main(args[:2] + [str(tmp_path / "missing.txt")] + args[3:]) == 2
     err = capsys.readouterr().err

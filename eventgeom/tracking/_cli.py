@@ -86,7 +86,9 @@ def run_track(args: argparse.Namespace) -> int:
         events = read_event_file(args.events)
         pose, t_pose = parse_pose(args.init_pose) if args.init_pose is not None else (None, None)
         t_start = args.t_start if args.t_start is not None else t_pose
-        opt = TrackOptions() if args.window is None else TrackOptions(window=args.window)
+        opt = TrackOptions.sparse() if args.sparse else TrackOptions()
+        if args.window is not None:
+            opt = opt.updated(window=args.window)
         print(f"eventgeom track: {len(events)} events, {len(line_map)} map segments, {width} x {height} sensor, "
               f"windows <= {opt.window * 1e3:g} ms", flush=True)
         w0, c0 = time.perf_counter(), time.process_time()
@@ -121,6 +123,8 @@ def register_cli(subparsers: Any) -> None:
     p.add_argument("--t-start", type=nonnegative_float, default=None,
                    help="time (s) of the initial pose (default: the TUM row's, else the first event's)")
     p.add_argument("--window", type=positive_float, default=None, help="longest window (s), default 0.02")
+    p.add_argument("--sparse", action="store_true",
+                   help="TrackOptions.sparse(): few events per edge (a 240 x 180 sensor, a slow camera)")
     p.add_argument("--width", type=positive_int, default=None, help="sensor width (px) if not in the event file")
     p.add_argument("--height", type=positive_int, default=None, help="sensor height (px)")
     p.add_argument("--out", required=True, help="TUM file to write")

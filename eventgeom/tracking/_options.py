@@ -153,8 +153,9 @@ class TrackOptions:
         """Options for streams with few events per edge (a 240 x 180 sensor, a slow camera: 3-10 events per
         edge per 20 ms): slices of >= 3 events spanning >= 3 px (elongation >= 2), no likelihood ambiguity test
         (it drops most events of a sparse edge), a 100 ms cold-start window, a prediction that assumes a slow
-        start (``init_sigma_omega`` 0.5 rad/s, ``angular_accel`` 30 rad/s^2, raised by the running estimate of
-        the acceleration). Measured on the real recording: ``notes/tracking.md``."""
+        start unless an initial velocity is given (``init_sigma_omega`` 0.5 rad/s; with the default 5 rad/s the
+        first windows' predicted rotation passes ``max_coast_sigma_deg``), ``angular_accel`` 30 rad/s^2 (raised by
+        the running estimate of the acceleration). Measured on the real recording: ``notes/tracking.md``."""
         from ..frontend import ColdStartOptions
 
         base = dict(init_sigma_omega=0.5, angular_accel=30.0, cold_start_window=0.1,

@@ -201,12 +201,14 @@ class _Tracker:
             return _Measurement(False, f"implausible speed: {speed:.0f} deg/s", method=method, **base)
         return _Measurement(True, "", pose, vel, cov, method, **base)
 
-    def cold_start(self, ev: EventArray, c: float) -> tuple[Pose | None, Velocity | None, str]:
+    def cold_start(self, ev: EventArray, c: float, prior: Pose | None = None) -> tuple[Pose | None, Velocity | None,
+                                                                                     str]:
+        """Re-initialise from the window's events; ``prior`` (the last measured pose) is tried first."""
         fn = _cold_start_fn()
         if fn is None:
             return None, None, COLD_START_UNAVAILABLE
         try:
-            res = fn(ev, self.camera, self.map, rng=self.rng, options=self.opt.cold_start_options)
+            res = fn(ev, self.camera, self.map, rng=self.rng, options=self.opt.cold_start_options, prior_pose=prior)
         except DegenerateError as exc:
             return None, None, f"cold start: {exc}"
         if not res.found or res.pose is None:
@@ -333,6 +335,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
         vel0 = initial_velocity if initial_velocity is not None else Velocity.zero()
         state = (initial_pose, vel0, _initial_covariance(opt, initial_pose, initial_velocity is not None), t_start)
     last_good, last_cold = t_start, -math.inf
+    last_pose = initial_pose  # the last measured pose: the cold start tries it first when the track is lost
     accel = 0.0  # running estimate of the angular acceleration (rad/s^2) from consecutive measured windows
     bar = None
     if progress:
@@ -376,7 +379,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
                 row["status"] = f"{STATUS_LOST}: waiting to retry the cold start"
             else:
                 last_cold = c
-                p0, v0, why = tr.cold_start(ev, c)
+                p0, v0, why = tr.cold_start(ev, c, last_pose)
                 if p0 is None:
                     row["status"] = f"{STATUS_LOST}: {why}"
                 else:
@@ -400,7 +403,7 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
                 acc = float(np.linalg.norm(m.velocity.omega - vel.omega)) / (c - ts)
                 accel = acc if accel == 0.0 else (1.0 - opt.accel_smoothing) * accel + opt.accel_smoothing * acc
             state = (m.pose, m.velocity, m.covariance, c)
-            last_good = c
+            last_good, last_pose = c, m.pose
             row.update(status=STATUS_REINITIALISED if reinit else STATUS_TRACKED,
                        method="cold start" if reinit else m.method, R=m.pose.R, t=m.pose.t, omega=m.velocity.omega,
                        v=m.velocity.v, cov=m.covariance)
