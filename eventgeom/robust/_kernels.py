@@ -199,13 +199,12 @@ def velocity_event_residuals(A0, M0, es, h, tau, w, v, f2):  # pragma: no cover 
 
 # ---------------------------------------------------------------------------- pose: compiled search
 @jit
-def _sample_translation(R, D, Mo, sl, G, smp):  # pragma: no cover - compiled
+def _sample_translation(R, D, Mo, sl, G, smp, N, g, A):  # pragma: no cover - compiled
     """Least-squares ``t`` of a minimal sample's three slices under ``R``: the rows
     ``(G_s,i x a_s) . t = G_s,i . b_s`` (``a = R d``, ``b = R m``) of each slice's scatter root; NaN
-    when the system is singular."""
-    N = np.zeros((3, 3))
-    g = np.zeros(3)
-    A = np.empty(3)
+    when the system is singular. ``N`` (3, 3), ``g`` (3,), ``A`` (3,): work arrays."""
+    N[:, :] = 0.0
+    g[:] = 0.0
     for k in range(3):
         s = smp[k]
         d, m = D[sl[s]], Mo[sl[s]]
@@ -286,6 +285,9 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par,
     work = np.empty(P3L_WORK)
     iwork = np.empty(P3L_WORK, dtype=np.int64)
     ok_s = np.empty(S, dtype=np.bool_)
+    wN = np.empty((3, 3))
+    wg = np.empty(3)
+    wA = np.empty(3)
     best_R = np.eye(3)
     best_t = np.zeros(3)
     best_inl = np.zeros(S, dtype=np.bool_)
@@ -314,6 +316,7 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par,
             R = Rk[q]
             bound = best + margin
             lb = 0.0
+            n_pass = 0
             r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
             r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
             r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
@@ -329,10 +332,14 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par,
                     lb += thr2 * cnt[s]
                     if lb >= bound:
                         break
+                else:
+                    n_pass += 1
+            if n_pass <= min_in:  # cannot be a near miss (needs min_in + 1 inlier slices): beat the best
+                bound = min(bound, best)
             if lb >= bound:
                 screened += 1
                 continue
-            t = _sample_translation(R, D, Mo, sl, G, smp)
+            t = _sample_translation(R, D, Mo, sl, G, smp, wN, wg, wA)
             if not (np.isfinite(t[0]) and np.isfinite(t[1]) and np.isfinite(t[2])):
                 continue
             tried += 1
@@ -479,6 +486,9 @@ def sample_candidates(D, Mo, sl, N, G, samples):  # pragma: no cover - compiled
     Rk = np.empty((8, 3, 3))
     work = np.empty(P3L_WORK)
     iwork = np.empty(P3L_WORK, dtype=np.int64)
+    wN = np.empty((3, 3))
+    wg = np.empty(3)
+    wA = np.empty(3)
     K = 0
     for b in range(B):
         for k in range(3):
@@ -487,7 +497,7 @@ def sample_candidates(D, Mo, sl, N, G, samples):  # pragma: no cover - compiled
                 d3[k, j] = D[sl[samples[b, k]], j]
         nr = _p3l(n3, d3, Rk, work, iwork)
         for q in range(nr):
-            t = _sample_translation(Rk[q], D, Mo, sl, G, samples[b])
+            t = _sample_translation(Rk[q], D, Mo, sl, G, samples[b], wN, wg, wA)
             if np.isfinite(t[0]) and np.isfinite(t[1]) and np.isfinite(t[2]):
                 Rs[K] = Rk[q]
                 ts[K] = t

@@ -143,7 +143,7 @@ class PoseEstimator:
 
     def search_batch(self, rng: np.random.Generator, n: int, best_score: float, done: int, options: RansacOptions
                      ) -> tuple[tuple[Array, Array] | None, float, NDArray[np.bool_], int, int, int, int]:
-        """Up to ``n`` samples drawn, solved, scored and locally optimised in compiled calls (candidates
+        """Up to ``n`` samples drawn, solved, scored and locally optimised in compiled calls of up to 256 (candidates
         whose lower bound cannot come within :attr:`lo_margin` of the best are not scored; near misses
         within it are optimised too), the count adapting to the best's inlier slices as the driver's
         (``done`` samples already drawn, ``options``' confidence and bounds). Returns the best model
@@ -157,7 +157,7 @@ class PoseEstimator:
         limit, stalls = done + n, 0
         log_fail = math.log1p(-options.confidence)
         while done + drawn < limit and stalls < 20:  # stalls: chunks of triples all repeating a line
-            u = rng.random((2 * min(limit - done - drawn, 128) + 8, 3))
+            u = rng.random((2 * min(limit - done - drawn, 256) + 8, 3))
             R, t, sc, _, inl, dr, sk, tr, _, nr, limit = _kernels.pose_search(
                 u, limit, done + drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.Q, self.Ds,
                 self.hs, self.off, self.cnt, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2,
