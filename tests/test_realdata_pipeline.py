@@ -185,3 +185,30 @@ def test_chain_started_by_the_cold_start(rec, wmap):
     after = r.ok[m] & ~before
     assert after.sum() >= 0.8 * (~before).sum() and not r.mirror.any()
     assert np.median(r.rot_deg[m, after]) < 1.0 and np.median(r.centre_cm[m, after]) < 1.4
+
+
+def test_tracker_reacquires_from_the_last_pose_after_a_gap(rec, wmap):
+    """100 ms without events in the real slice and a cold start that cannot succeed (a 1 us budget): the track is
+    lost, then measured again from its last pose once events return; with the fallback off it stays lost."""
+    from eventgeom import TrackOptions, track
+    from eventgeom.frontend import ColdStartOptions
+    from eventgeom.realdata.wallmap.mapfile import to_linemap
+
+    recc = rec.with_camera_offset(wmap.camera_offset)
+    lo, hi = recc.trajectory.time_range
+    ev = rec.events.between(lo, hi)
+    t0 = float(ev.t[0])
+    ev = ev.select((ev.t < t0 + 0.2) | (ev.t >= t0 + 0.3))
+    failing = ColdStartOptions(time_budget=1e-6)
+    kw = dict(initial_pose=recc.trajectory.pose_at(t0), window=0.02, t_start=t0)
+    res = track(ev, rec.camera, to_linemap(wmap), options=TrackOptions.sparse(cold_start_options=failing), **kw)
+    kinds = [s.split(":")[0] for s in res.status]
+    assert "lost" in kinds and "reinitialised" in kinds
+    back = [i for i, k in enumerate(kinds) if k == "reinitialised"]
+    assert res.window_end[back[0]] > t0 + 0.3  # its window holds events after the gap
+    after = res.measured & (res.times > t0 + 0.3) & (res.times < hi)
+    err, _ = pipeline.pose_errors(res.R[after], res.t[after], *recc.trajectory.poses_at(res.times[after]))
+    assert after.sum() >= 3 and np.median(err) < 1.0
+    off = track(ev, rec.camera, to_linemap(wmap), options=TrackOptions.sparse(cold_start_options=failing,
+                                                                                reacquire_within=1e-3), **kw)
+    assert "reinitialised" not in [s.split(":")[0] for s in off.status]

@@ -284,3 +284,4 @@ def test_sparse_options_and_front_end_keywords_are_checked():
         TrackOptions(slice_options=[("min_events", 3)])
     with pytest.raises(ValueError, match="associate_options"):
         TrackOptions(associate_options="gate_px=2")
+

@@ -97,7 +97,8 @@ def track_rendered(stream: RenderedStream, camera: Any, line_map: Any, window: f
     -------
     track : Track
     table : DataFrame
-        One row per window: ``time`` (s), ``status``, ``method``, ``n_events``, ``n_used``, ``n_lines``,
+        One row per window: ``time`` (s), ``status`` (tracked, reinitialised, coasting, lost), ``reason`` (the
+        track's whole status), ``method``, ``n_events``, ``n_used``, ``n_lines``,
         ``speed_deg_s`` (the renderer's angular speed), ``rot_deg``, ``centre_cm`` (camera-centre error),
         ``omega_pct``, ``v_pct`` (against the renderer's velocity), ``elapsed_s``; errors NaN where lost.
         ``table.attrs``: ``events``, ``cpu_s``, ``wall_s``, ``events_per_s`` (CPU), ``label``.
@@ -129,7 +130,8 @@ def track_rendered(stream: RenderedStream, camera: Any, line_map: Any, window: f
         wg, vg = traj.velocities_at(tin, smoothing=0.01)
         wp[inside], vp[inside] = _rel_pct(tr.omega[inside], wg), _rel_pct(tr.v[inside], vg)
         speed[inside] = traj.angular_speed_deg(tin, half_window=0.005)
-    table = pd.DataFrame(dict(time=ts, status=[s.split(":")[0] for s in tr.status], method=list(tr.method),
+    table = pd.DataFrame(dict(time=ts, status=[s.split(":")[0] for s in tr.status], reason=list(tr.status),
+                              method=list(tr.method),
                               n_events=tr.n_events, n_used=tr.n_used, n_lines=tr.n_lines, speed_deg_s=speed,
                               rot_deg=rot, centre_cm=cen, omega_pct=wp, v_pct=vp, elapsed_s=tr.elapsed_s))
     table.attrs.update(events=len(ev), cpu_s=cpu, wall_s=wall, events_per_s=len(ev) / max(cpu, 1e-9),

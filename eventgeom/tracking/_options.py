@@ -79,6 +79,10 @@ class TrackOptions:
         Event noise (px) weighting the events against the prior.
     max_steps : int
         Gauss-Newton steps of the joint refinement.
+    reacquire_within, reacquire_sigma_deg : float
+        While lost, if the cold start fails within ``reacquire_within`` s of the last measured window, the window is
+        measured from that window's pose (zero velocity: a camera that stopped firing events has mostly stopped)
+        with a rotation standard deviation of ``reacquire_sigma_deg`` (the robust pose).
     cold_start_options : ColdStartOptions, optional
         Of :func:`eventgeom.frontend.cold_start` (e.g. ``max_window`` for a sparse sensor).
     associate_options, slice_options : dict, optional
@@ -118,6 +122,8 @@ class TrackOptions:
     prior: str = "velocity"
     sigma_px: float = 1.0
     max_steps: int = 3
+    reacquire_within: float = 1.0
+    reacquire_sigma_deg: float = 3.0
     cold_start_options: Any = None
     associate_options: dict | None = None
     slice_options: dict | None = None

@@ -346,6 +346,10 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
     nan3 = np.full(3, np.nan)
     while True:
         w = opt.window if state is not None else opt.cold_start_window
+        if state is None:  # lost: the cold start's window, shorter where events are dense (fast motion blurs)
+            j = min(i0 + 4 * opt.window_events, len(events)) - 1
+            if j >= i0:
+                w = min(w, max(opt.min_window, float(events.t[j]) - a))
         if state is not None and opt.window_angle_deg is not None:
             sd = math.sqrt(max(float(np.linalg.eigvalsh(state[2][6:9, 6:9])[-1]), 0.0))
             speed = float(np.degrees(np.linalg.norm(state[1].omega) + sd))  # an unknown speed shortens too
@@ -380,6 +384,14 @@ def track(events: EventArray, camera: PinholeCamera, line_map: LineMap, *, initi
             else:
                 last_cold = c
                 p0, v0, why = tr.cold_start(ev, c, last_pose)
+                if p0 is None and last_pose is not None and c - last_good <= opt.reacquire_within:
+                    # near the last measured pose: the window's own robust measurement from a wide prior
+                    cov_w = _initial_covariance(opt.updated(init_sigma_deg=opt.reacquire_sigma_deg), last_pose, False)
+                    m0 = tr.measure(ev, last_pose, Velocity.zero(), cov_w, c)
+                    if m0.ok and m0.pose is not None:
+                        p0, v0 = m0.pose, m0.velocity
+                    else:
+                        why += f"; from the last pose: {m0.reason}"
                 if p0 is None:
                     row["status"] = f"{STATUS_LOST}: {why}"
                 else:
