@@ -181,8 +181,10 @@ def fig_rendered_track(table: Any) -> Any:
         a.set_xlabel("angular speed (deg/s)")
         a.set_ylabel(lab)
     at = table.attrs
-    fig.suptitle(f"tracker on {RENDERED_LABEL} (NOT real events): {at.get('events', 0):,} events, "
-                 f"{1e3 * at.get('window', np.nan):.0f} ms windows, median {table['n_lines'].median():.0f} lines and "
-                 f"{table['n_used'].median():.0f} events used per window", fontsize=10)
+    med_ms = 1e3 * float(np.median(np.diff(t))) if len(t) > 1 else np.nan
+    fig.suptitle(f"tracker on {RENDERED_LABEL} (NOT real events): {at.get('events', 0):,} events, windows "
+                 f"<= {1e3 * at.get('window', np.nan):.0f} ms (median {med_ms:.1f} ms), median "
+                 f"{table['n_lines'].median():.0f} lines and {table['n_used'].median():.0f} events used per window",
+                 fontsize=10)
     fig.tight_layout()
     return fig
