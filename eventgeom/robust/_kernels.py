@@ -231,6 +231,28 @@ def _sample_translation(R, D, Mo, sl, G, smp, N, g, A):  # pragma: no cover - co
 
 
 @jit
+def _sample_in_front(R, t, D, Mo, sl, smp, Hm):  # pragma: no cover - compiled
+    """Whether the mean event of each of a minimal sample's slices (``Hm`` (S, 3) mean bearings) sees
+    its line's point in front of the camera under ``R, t`` (``h . (a x l) > 0``, ``a = R d``,
+    ``l = R m + t x a``)."""
+    for k in range(3):
+        s = smp[k]
+        d, m = D[sl[s]], Mo[sl[s]]
+        a0 = R[0, 0] * d[0] + R[0, 1] * d[1] + R[0, 2] * d[2]
+        a1 = R[1, 0] * d[0] + R[1, 1] * d[1] + R[1, 2] * d[2]
+        a2 = R[2, 0] * d[0] + R[2, 1] * d[1] + R[2, 2] * d[2]
+        l0 = R[0, 0] * m[0] + R[0, 1] * m[1] + R[0, 2] * m[2] + t[1] * a2 - t[2] * a1
+        l1 = R[1, 0] * m[0] + R[1, 1] * m[1] + R[1, 2] * m[2] + t[2] * a0 - t[0] * a2
+        l2 = R[2, 0] * m[0] + R[2, 1] * m[1] + R[2, 2] * m[2] + t[0] * a1 - t[1] * a0
+        c0 = a1 * l2 - a2 * l1
+        c1 = a2 * l0 - a0 * l2
+        c2 = a0 * l1 - a1 * l0
+        if not Hm[s, 0] * c0 + Hm[s, 1] * c1 + Hm[s, 2] * c2 > 0.0:
+            return False
+    return True
+
+
+@jit
 def _degenerate(li, par, cop, dn, tol):  # pragma: no cover - compiled
     """Three lines all parallel, or concurrent (pairwise coplanar, directions not in one plane)."""
     i, j, k = li[0], li[1], li[2]
@@ -260,7 +282,7 @@ def dynamic_limit(n_in, n_data, k, log_fail, lo, hi):  # pragma: no cover - comp
 
 
 @jit
-def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par, cop, dn, deg_tol, thr2, f2,
+def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, Hm, par, cop, dn, deg_tol, thr2, f2,
                 half, best_score, min_in, margin, focal, steps, rounds, log_fail, lo, hi):  # pragma: no cover
     """The robust pose search: minimal samples drawn from the uniform numbers ``u`` (M, 3) over
     ``pool`` (usable slices; triples repeating a line are redrawn) until ``done`` + drawn reaches
@@ -269,8 +291,9 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par,
     by slice: ``hs``, ``off``), where slices failing the orthogonality screen ``a' Q_s a <= 0``
     (``a = R d_s``, ``Ds`` (S, 3) the slices' line directions, ``Q`` (S, 3, 3) from
     :func:`screen_forms`) count as outliers without their pixel distances (the screen stops once their
-    share reaches the bound); a candidate is dropped as soon as its score reaches the best so far plus
-    ``margin``. A candidate beating the best (>= ``min_in`` inlier slices), or a near miss within
+    share reaches the bound); a candidate whose sample slices are not in front of the camera (their
+    mean events, ``Hm`` (S, 3)) is dropped, the others scored, each dropped as soon as its score
+    reaches the best so far plus ``margin``. A candidate beating the best (>= ``min_in`` inlier slices), or a near miss within
     ``margin`` of it with >= ``min_in + 1``, is optimised locally (:func:`pose_local_opt`); a new best
     sets ``limit`` to :func:`dynamic_limit` of its inlier count. Returns the best ``R, t, score, n_in``
     (score ``inf`` when nothing beat ``best_score``) and its inlier slices (S,), the counts ``drawn, skipped, tried`` (candidates
@@ -341,6 +364,9 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, par,
                 continue
             t = _sample_translation(R, D, Mo, sl, G, smp, wN, wg, wA)
             if not (np.isfinite(t[0]) and np.isfinite(t[1]) and np.isfinite(t[2])):
+                continue
+            if not _sample_in_front(R, t, D, Mo, sl, smp, Hm):  # a sample slice behind: a wrong pose
+                screened += 1
                 continue
             tried += 1
             sc = lb  # the screened-out slices' share, then the others' (stop once no better)

@@ -81,7 +81,7 @@ class PoseEstimator:
         _, _, _, G, W, resid, dof = pol_slice_arrays(lines.d, lines.m, obs.slice_line, obs.slice_normal,
                                                       obs.event_slice, obs.event_bearing, np.arange(S), False)[:7]
         self.G, self.W, self.fit_resid, self.fit_dof = G, W, resid, dof
-        self.cnt, _ = _kernels.slice_means(obs.event_slice, obs.event_bearing, S)
+        self.cnt, self.hm = _kernels.slice_means(obs.event_slice, obs.event_bearing, S)
         order = np.argsort(obs.event_slice, kind="stable")  # events grouped by slice
         self.hs = np.ascontiguousarray(obs.event_bearing[order], dtype=float)
         self.off = np.concatenate([[0], np.cumsum(self.cnt.astype(np.int64))])
@@ -160,7 +160,7 @@ class PoseEstimator:
             u = rng.random((2 * min(limit - done - drawn, 256) + 8, 3))
             R, t, sc, _, inl, dr, sk, tr, _, nr, limit = _kernels.pose_search(
                 u, limit, done + drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.Q, self.Ds,
-                self.hs, self.off, self.cnt, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2,
+                self.hs, self.off, self.cnt, self.hm, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2,
                 self.f2, 0.5, best_s, self.sample_size, self.lo_margin, self.focal, GN_STEPS, options.lo_rounds,
                 log_fail, options.min_iterations, options.max_iterations)
             drawn, skipped, tried, n_ref = drawn + dr, skipped + sk, tried + tr, n_ref + nr
