@@ -51,7 +51,7 @@ class PoseOptions:
     gate_px : float
         Association gate (undistorted px) about each projected segment.
     ambiguity_ratio, ambiguity_odds : float
-        Front-end ambiguity tests (distance ratio; likelihood odds where the front-end has that test);
+        Front-end ambiguity tests (distance ratio; likelihood odds);
         1.0 keeps the nearest segment (the wall's shapes meet at corners, where these tests drop most of
         the events of short edges).
     min_events, min_length_px, min_elongation : int, float, float
@@ -279,13 +279,9 @@ def _solve(method: str, lines: Any, obs: Any, t0: float, focal: float, prior: Po
 
 
 def _observe(events: EventArray, camera: Any, line_map: Any, pose: Pose, t0: float, opt: PoseOptions) -> Any:
-    import inspect
+    from ..frontend import process_window
 
-    from ..frontend import associate, process_window
-
-    assoc = dict(gate_px=opt.gate_px, ambiguity_ratio=opt.ambiguity_ratio)
-    if "ambiguity_odds" in inspect.signature(associate).parameters:
-        assoc["ambiguity_odds"] = opt.ambiguity_odds
+    assoc = dict(gate_px=opt.gate_px, ambiguity_ratio=opt.ambiguity_ratio, ambiguity_odds=opt.ambiguity_odds)
     return process_window(events, camera, line_map, pose, None, t0=t0, associate_options=assoc,
                           slice_options=dict(min_events=opt.min_events, min_length_px=opt.min_length_px,
                                              min_elongation=opt.min_elongation))
