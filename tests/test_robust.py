@@ -42,8 +42,8 @@ def scenes():
 
 
 # trials per outlier fraction and the lowest success rate accepted: the rates measured on 1000 trials
-# (notes/robust.md) are 99.3 / 98.3-98.6 / 87.1-87.6 % at 30 / 50 / 70 % wrong (the oracle's 99.3 / 98.6 /
-# 88.6 %); each bound is >= 3 binomial standard deviations of its trial count below them
+# (notes/robust.md) are 99.4 / 98.6 / 87.5 % at 30 / 50 / 70 % wrong with the default confidence (the
+# oracle's 99.3 / 98.6 / 88.6 %); each bound is >= 3 binomial standard deviations of its trial count below them
 CASES = [(0.0, 15, 0.93), (0.3, 80, 0.95), (0.5, 80, 0.93), (0.7, 40, 0.70)]
 
 
@@ -336,3 +336,90 @@ def test_event_order_and_prior_arrays_do_not_matter(scenes):
     np.testing.assert_allclose(a.score, b.score, rtol=1e-12)
     c = estimate_pose(sc.lines, obs, focal=F, prior=sc.pose, rng=np.random.default_rng(1))
     assert c.found and rotation_error_deg(sc.pose.R, c.model.R) < 1.0
+
+
+def test_compiled_local_optimisation_is_the_driver_loop(scenes):
+    """``PoseEstimator.optimise`` (one compiled call) ends where the driver's generic loop of
+    ``refine_model`` / ``score_model`` ends: same pose, score, inliers and refinement count."""
+    from eventgeom.geometry import so3_exp
+
+    rng = np.random.default_rng(17)
+    for sc in scenes[:6]:
+        obs, _ = corrupt(rng, sc.obs.window(0), 20, 0.5)
+        est = PoseEstimator(sc.lines, obs, 3.0, F)
+        model = (so3_exp(rng.normal(size=3) * 0.01) @ sc.pose.R, sc.pose.t + 0.01 * rng.normal(size=3))
+        s0, inl0 = est.score_model(model)
+        score, inl, ref_model, n_ref = s0, inl0, model, 0
+        for _ in range(3):
+            if np.unique(obs.slice_line[inl]).size < 3:
+                break
+            cand = est.refine_model(ref_model, inl)
+            n_ref += 1
+            s2, inl2 = est.score_model(cand)
+            if not s2 < score:
+                break
+            same = np.array_equal(inl2, inl)
+            ref_model, score, inl = cand, s2, inl2
+            if same:
+                break
+        (R, t), s, mask, n = est.optimise(model, 3)
+        assert n == n_ref and np.array_equal(mask, inl)
+        np.testing.assert_allclose(s, score, rtol=1e-9)
+        assert rotation_error_deg(ref_model[0], R) < 1e-9
+        assert s <= s0
+        _, s_zero, mask_zero, n_zero = est.optimise(model, 0)  # zero rounds: the score only
+        assert n_zero == 0 and s_zero == s0 and np.array_equal(mask_zero, inl0)
+
+
+def test_screen_forms_and_front_check(scenes):
+    """The screen's quadratic form decides as ``(n . a)^2 > c cnt |W' a|^2``; the sample front check
+    accepts the true pose on right slices and rejects the pose turned half a turn about the optical
+    axis's normal (every point behind the camera)."""
+    from eventgeom.geometry import so3_exp
+    from eventgeom.robust import _kernels
+    from eventgeom.robust._pose import SCREEN
+
+    rng = np.random.default_rng(18)
+    sc = scenes[5]
+    obs = sc.obs.window(0)
+    est = PoseEstimator(sc.lines, obs, 3.0, F)
+    c = SCREEN * 9.0 / F**2
+    n_fail = 0
+    for _ in range(20):
+        R = so3_exp(rng.normal(size=3) * 0.05) @ sc.pose.R
+        a = (R @ est.D[est.sl].T).T
+        o = np.einsum("si,si->s", est.N, a)
+        w = np.einsum("sjq,sj->sq", est.W, a)
+        ref = o**2 > c * est.cnt * np.sum(w**2, axis=1)
+        mine = np.einsum("si,sij,sj->s", a, est.Q, a) > 0
+        assert np.array_equal(ref, mine)
+        n_fail += ref.sum()
+    assert n_fail > 0  # some slices screened out
+    flip = np.diag([-1.0, 1.0, -1.0])  # half a turn about the camera's y axis: z -> -z
+    for _ in range(10):
+        smp = rng.choice(obs.n_slices, 3, replace=False)
+        assert _kernels._sample_in_front(sc.pose.R, sc.pose.t, est.D, est.Mo, est.sl, smp, est.hm)
+        assert not _kernels._sample_in_front(flip @ sc.pose.R, flip @ sc.pose.t, est.D, est.Mo, est.sl, smp, est.hm)
+
+
+def test_dynamic_limit_is_dynamic_iterations():
+    from eventgeom.robust._kernels import dynamic_limit
+
+    for conf in (0.9, 0.99, 0.9999):
+        for n_in in range(0, 21):
+            ref = dynamic_iterations(n_in, 20, 3, conf, 16, 1000)
+            assert dynamic_limit(n_in, 20, 3, np.log1p(-conf), 16, 1000) == ref
+
+
+def test_default_confidence_and_override(scenes):
+    """Without options the pose search uses :data:`CONFIDENCE`; given options are used as they are."""
+    from eventgeom.robust._pose import CONFIDENCE
+
+    sc = scenes[7]
+    obs, _ = corrupt(np.random.default_rng(19), sc.obs.window(0), 20, 0.7)
+    a = estimate_pose(sc.lines, obs, focal=F, rng=np.random.default_rng(1))
+    b = estimate_pose(sc.lines, obs, focal=F, rng=np.random.default_rng(1),
+                      options=RansacOptions(confidence=CONFIDENCE))
+    c = estimate_pose(sc.lines, obs, focal=F, rng=np.random.default_rng(1), options=RansacOptions(confidence=0.9999))
+    assert a.iterations == b.iterations and a.score == b.score
+    assert c.iterations > a.iterations

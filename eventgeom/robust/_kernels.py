@@ -19,8 +19,8 @@ from ..solvers._kernels import eigh3, jit
 from ..solvers._numba.abs_pol import P3L_WORK, _exp_left, _p3l, _solve3
 
 __all__ = ["score_poses", "event_residuals", "score_velocities", "velocity_event_residuals", "sample_candidates",
-           "pose_search", "dynamic_limit", "screen_forms", "pose_gauss_newton", "pose_local_opt", "event_score", "event_scores",
-           "pair_tables", "slice_means", "verdict_terms", "pose_bounds"]
+           "pose_search", "dynamic_limit", "screen_forms", "pose_gauss_newton", "pose_local_opt", "event_score",
+           "event_scores", "pair_tables", "slice_means", "verdict_terms", "pose_bounds"]
 
 
 @jit
@@ -293,11 +293,13 @@ def pose_search(u, limit, done, pool, D, Mo, sl, N, G, Q, Ds, hs, off, cnt, Hm, 
     :func:`screen_forms`) count as outliers without their pixel distances (the screen stops once their
     share reaches the bound); a candidate whose sample slices are not in front of the camera (their
     mean events, ``Hm`` (S, 3)) is dropped, the others scored, each dropped as soon as its score
-    reaches the best so far plus ``margin``. A candidate beating the best (>= ``min_in`` inlier slices), or a near miss within
-    ``margin`` of it with >= ``min_in + 1``, is optimised locally (:func:`pose_local_opt`); a new best
-    sets ``limit`` to :func:`dynamic_limit` of its inlier count. Returns the best ``R, t, score, n_in``
-    (score ``inf`` when nothing beat ``best_score``) and its inlier slices (S,), the counts ``drawn, skipped, tried`` (candidates
-    scored), ``screened`` (rejected by the bound), ``refinements`` and the final ``limit``."""
+    reaches the best so far plus ``margin`` (only the best itself when too few slices pass the screen
+    for a near miss). A candidate beating the best (>= ``min_in`` inlier slices), or a near miss
+    within ``margin`` of it with >= ``min_in + 1``, is optimised locally (:func:`pose_local_opt`); a
+    new best sets ``limit`` to :func:`dynamic_limit` of its inlier count. Returns the best ``R, t,
+    score, n_in`` (score ``inf`` when nothing beat ``best_score``) and its inlier slices (S,), the
+    counts ``drawn, skipped, tried`` (candidates scored), ``screened`` (rejected by the bound or the
+    front check), ``refinements`` and the final ``limit``."""
     S = sl.shape[0]
     P = pool.shape[0]
     smp = np.empty(3, dtype=np.int64)

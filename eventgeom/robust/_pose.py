@@ -52,9 +52,10 @@ SCREEN = 8.0
 #: Near misses also get a local optimisation: a candidate with one inlier slice beyond its sample scoring
 #: within this many outlier slices' worth (``thr^2`` times the mean events per slice) of the best so far.
 LO_MARGIN_SLICES = 2.0
-#: Default confidence of the adaptive sample count (when no ``options`` are given): 0.99, measured as
-#: successful as 0.9999 at 70 % wrong slices with half the samples (notes/robust.md).
-CONFIDENCE = 0.99
+#: Default confidence of the adaptive sample count (when no ``options`` are given). With the near misses
+#: optimised locally, 0.9 is measured as successful as 0.99 / 0.9999 at 30-70 % wrong slices within the
+#: sampling noise, with 2 / 4 times fewer samples at 70 % (notes/robust.md); raise it for harder data.
+CONFIDENCE = 0.9
 
 
 class PoseEstimator:
@@ -270,7 +271,7 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
         Inlier threshold of an event's distance to its projected line (pixels).
     options : RansacOptions, optional
         Driver options; their ``threshold`` is replaced by ``threshold_px``. Default: the
-        :class:`RansacOptions` defaults with ``confidence`` :data:`CONFIDENCE` (0.99).
+        :class:`RansacOptions` defaults with ``confidence`` :data:`CONFIDENCE` (0.9).
 
     Returns
     -------
