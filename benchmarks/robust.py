@@ -6,8 +6,8 @@ exactly ``round(fraction x 20)`` slices, chosen at random, are given a random ot
 generator of their own, so every method sees the same trials whatever it draws). On the same trials:
 :func:`eventgeom.robust.estimate_pose` (defaults) and PoseLib's ``estimate_absolute_pose_pnpl`` tuned
 (4 px, 100 iterations; :func:`eventgeom.experiments.baselines.poselib_pnpl`), and ours with PoseLib's
-sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``) and at confidence 0.99 and 0.9999
-(``rob-c.99``, ``rob-c4``; the default is 0.9); beside them the oracle that knows
+sample budget (``rob-100``: ``RansacOptions(max_iterations=100)``) and at confidence 0.9 and 0.9999
+(``rob-c.9``, ``rob-c4``; the default is 0.99); beside them the oracle that knows
 the right slices (``abs_pol(refine=True)`` on them). Success: <= 1 deg and
 <= 2 % translation; a result not found counts as a failure; in brackets the 95 % Wilson interval.
 Time: median wall and process-CPU time per call (CPU time is less sensitive to other processes
@@ -40,7 +40,7 @@ from eventgeom.solvers._abs_pol_batch import abs_pol_minimal_rotations  # noqa: 
 
 BUDGET_100 = RansacOptions(max_iterations=100)
 #: Ours at other confidence levels than the default (the adaptive sample count's setting).
-CONFIDENCES = {"rob-c.99": RansacOptions(confidence=0.99), "rob-c4": RansacOptions(confidence=0.9999)}
+CONFIDENCES = {"rob-c.9": RansacOptions(confidence=0.9), "rob-c4": RansacOptions(confidence=0.9999)}
 
 
 def timed(fn, *args, **kw):

@@ -42,7 +42,7 @@ def scenes():
 
 
 # trials per outlier fraction and the lowest success rate accepted: the rates measured on 1000 trials
-# (notes/robust.md) are 99.4 / 98.6 / 87.5 % at 30 / 50 / 70 % wrong with the default confidence (the
+# (notes/robust.md) are 99.3 / 98.5 / 88.5 % at 30 / 50 / 70 % wrong with the default confidence (the
 # oracle's 99.3 / 98.6 / 88.6 %); each bound is >= 3 binomial standard deviations of its trial count below them
 CASES = [(0.0, 15, 0.93), (0.3, 80, 0.95), (0.5, 80, 0.93), (0.7, 40, 0.70)]
 

@@ -6,8 +6,9 @@ slices as one degree-8 polynomial) with a translation from the sample's events. 
 by every event's distance to its projected line in pixels (normalised distance times ``focal``),
 truncated at the threshold (MSAC), events behind the camera counting as outliers; a slice is an inlier
 when most of its events are. Local optimisation: Gauss-Newton on the inlier slices' event distances
-(each slice's summed exactly from its event scatter).
-Conventions: ``X_c = R X_w + t``; bearings ``(x, y, 1)``. Measurements: ``notes/robust.md``.
+(each slice's summed exactly from its event scatter), after every new best and every near miss (one
+inlier slice beyond the sample, within two outlier slices' score of the best); default confidence
+:data:`CONFIDENCE`. Conventions: ``X_c = R X_w + t``; bearings ``(x, y, 1)``. Measurements: ``notes/robust.md``.
 """
 
 from __future__ import annotations
@@ -52,10 +53,10 @@ SCREEN = 8.0
 #: Near misses also get a local optimisation: a candidate with one inlier slice beyond its sample scoring
 #: within this many outlier slices' worth (``thr^2`` times the mean events per slice) of the best so far.
 LO_MARGIN_SLICES = 2.0
-#: Default confidence of the adaptive sample count (when no ``options`` are given). With the near misses
-#: optimised locally, 0.9 is measured as successful as 0.99 / 0.9999 at 30-70 % wrong slices within the
-#: sampling noise, with 2 / 4 times fewer samples at 70 % (notes/robust.md); raise it for harder data.
-CONFIDENCE = 0.9
+#: Default confidence of the adaptive sample count (when no ``options`` are given): 0.99 is as successful
+#: as 0.9999 at 30-70 % wrong slices with half the samples at 70 %; 0.9 (a quarter) is faster than tuned
+#: PoseLib there but reported one pose > 5 deg off as found in 2000 trials (notes/robust.md).
+CONFIDENCE = 0.99
 
 
 class PoseEstimator:
@@ -271,7 +272,7 @@ def estimate_pose(lines: Lines3D, obs: Observations, *, focal: float, prior: Pos
         Inlier threshold of an event's distance to its projected line (pixels).
     options : RansacOptions, optional
         Driver options; their ``threshold`` is replaced by ``threshold_px``. Default: the
-        :class:`RansacOptions` defaults with ``confidence`` :data:`CONFIDENCE` (0.9).
+        :class:`RansacOptions` defaults with ``confidence`` :data:`CONFIDENCE` (0.99).
 
     Returns
     -------
