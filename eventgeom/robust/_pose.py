@@ -23,9 +23,9 @@ from ..errors import DegenerateError
 from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
-from ..solvers._common import MIN_FRONT, check_problem, usable_slices
+from ..solvers._common import check_problem, usable_slices
 from ..solvers._numba.abs_pol import pol_slice_arrays
-from ..solvers._verdict import RESIDUAL_MAX, ROTATION_BOUND_DEG, SIGMA_FLOOR, TRANSLATION_BOUND_REL
+from ..solvers._verdict import bound_reasons, noise_reasons
 from . import _kernels
 from ._ransac import DEFAULT_SEED, RansacOptions, RansacResult, ransac
 
@@ -221,22 +221,9 @@ class PoseEstimator:
             self.D, self.Mo, self.sl, self.N, self.obs.event_slice, self.obs.event_bearing, inliers, R, t)
         s2_pose = sse / max(E - 6, 1)
         s2_fit = fit / dof_fit if dof_fit > 0 else math.nan
-        reasons = []
-        if not front >= MIN_FRONT:
-            reasons.append(f"cheirality: {100 * (1 - front):.0f} % of the events are behind the camera")
-        if dof_fit > 0:
-            ratio = math.sqrt(s2_pose / max(s2_fit, SIGMA_FLOOR**2))
-            if ratio > RESIDUAL_MAX and s2_pose > SIGMA_FLOOR**2:
-                reasons.append(f"residual: the events lie {ratio:.1f} times farther from the projected lines than "
-                               f"the event-plane fits' noise")
-        s2 = max(s2_pose, s2_fit if dof_fit > 0 else 0.0, SIGMA_FLOOR**2)
+        reasons, _, s2 = noise_reasons(front, s2_pose, s2_fit, dof_fit)
         cov, rb, tb = _kernels.pose_bounds(JtJ, s2, R, t)
-        if not rb <= ROTATION_BOUND_DEG:
-            reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
-                           "degenerate or too few events)")
-        if not tb <= TRANSLATION_BOUND_REL * max(depth, 1e-300):
-            reasons.append(f"translation bound: 3 sigma = {tb:.3g} > {TRANSLATION_BOUND_REL} x the distance to the "
-                           f"lines ({depth:.3g})")
+        reasons += bound_reasons(rb, tb, depth)
         return {"reliable": not reasons, "reasons": tuple(reasons), "rotation_bound_deg": rb,
                 "translation_bound": tb, "covariance": cov}
 

@@ -26,8 +26,8 @@ from ..geometry import Pose
 from ..lines import Lines3D
 from ..observations import Observations
 
-__all__ = ["Verdict", "pose_verdict", "fit_noise", "event_depth", "RESIDUAL_MAX", "ROTATION_BOUND_DEG",
-           "TRANSLATION_BOUND_REL"]
+__all__ = ["Verdict", "pose_verdict", "noise_reasons", "bound_reasons", "fit_noise", "event_depth", "RESIDUAL_MAX",
+           "ROTATION_BOUND_DEG", "TRANSLATION_BOUND_REL"]
 
 Array = NDArray[np.float64]
 
@@ -104,18 +104,11 @@ def event_depth(lines: Lines3D, obs: Observations, pose: Pose) -> float:
     return float(np.median(np.abs(lam) * np.linalg.norm(h, axis=1)))
 
 
-def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) -> Verdict:
-    """The verdict of ``pose`` on one instant's observations (module docstring).
+def noise_reasons(front: float, s2_pose: float, s2_fit: float, dof_fit: float) -> tuple[list[str], float, float]:
+    """The cheirality and residual reasons (module docstring) and ``(reasons, ratio, sigma^2)``, ``sigma^2`` the
+    noise the covariance uses (the larger of the pose's and the plane fits' estimates)."""
+    from ._common import MIN_FRONT
 
-    ``front``: its cheirality fraction (from :func:`~._common.pose_scores`)."""
-    from ._common import MIN_FRONT, _residuals_jacobian
-
-    r, J = _residuals_jacobian(lines, obs, pose.R, pose.t, 0.0)
-    E = obs.n_events
-    r, J = r[:E], J[:E]
-    s2_fit, dof_fit = fit_noise(obs)
-    dof = max(E - 6, 1)
-    s2_pose = float(r @ r) / dof
     reasons = []
     if not front >= MIN_FRONT:
         reasons.append(f"cheirality: {100 * (1 - front):.0f} % of the events are behind the camera")
@@ -125,7 +118,34 @@ def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) ->
         if ratio > RESIDUAL_MAX and s2_pose > SIGMA_FLOOR**2:
             reasons.append(f"residual: the events lie {ratio:.1f} times farther from the projected lines than "
                            f"the event-plane fits' noise")
-    s2 = max(s2_pose, s2_fit if dof_fit > 0 else 0.0, SIGMA_FLOOR**2)
+    return reasons, ratio, max(s2_pose, s2_fit if dof_fit > 0 else 0.0, SIGMA_FLOOR**2)
+
+
+def bound_reasons(rotation_bound_deg: float, translation_bound: float, depth: float) -> list[str]:
+    """The rotation and translation bound reasons (module docstring) of 3-sigma bounds at ``depth``."""
+    reasons = []
+    if not rotation_bound_deg <= ROTATION_BOUND_DEG:
+        reasons.append(f"rotation bound: 3 sigma = {rotation_bound_deg:.3g} deg > {ROTATION_BOUND_DEG} deg "
+                       "(geometry nearly degenerate or too few events)")
+    if not translation_bound <= TRANSLATION_BOUND_REL * max(depth, 1e-300):
+        reasons.append(f"translation bound: 3 sigma = {translation_bound:.3g} > {TRANSLATION_BOUND_REL} x the "
+                       f"distance to the lines ({depth:.3g})")
+    return reasons
+
+
+def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) -> Verdict:
+    """The verdict of ``pose`` on one instant's observations (module docstring).
+
+    ``front``: its cheirality fraction (from :func:`~._common.pose_scores`)."""
+    from ._common import _residuals_jacobian
+
+    r, J = _residuals_jacobian(lines, obs, pose.R, pose.t, 0.0)
+    E = obs.n_events
+    r, J = r[:E], J[:E]
+    s2_fit, dof_fit = fit_noise(obs)
+    dof = max(E - 6, 1)
+    s2_pose = float(r @ r) / dof
+    reasons, ratio, s2 = noise_reasons(front, s2_pose, s2_fit, dof_fit)
     JtJ = J.T @ J
     w, V = np.linalg.eigh(JtJ)
     if not np.all(np.isfinite(w)) or w[0] <= 1e-13 * max(w[-1], 1e-300):
@@ -138,10 +158,5 @@ def pose_verdict(lines: Lines3D, obs: Observations, pose: Pose, front: float) ->
         Jc = -pose.R.T @ np.concatenate([np.cross(np.eye(3), pose.t), np.eye(3)], axis=1)  # [t]x, I
         tb = float(3.0 * np.sqrt(max(np.linalg.eigvalsh(Jc @ cov @ Jc.T)[-1], 0.0)))
     depth = event_depth(lines, obs, pose)
-    if not rb <= ROTATION_BOUND_DEG:
-        reasons.append(f"rotation bound: 3 sigma = {rb:.3g} deg > {ROTATION_BOUND_DEG} deg (geometry nearly "
-                       "degenerate or too few events)")
-    if not tb <= TRANSLATION_BOUND_REL * max(depth, 1e-300):
-        reasons.append(f"translation bound: 3 sigma = {tb:.3g} > {TRANSLATION_BOUND_REL} x the distance to the "
-                       f"lines ({depth:.3g})")
+    reasons += bound_reasons(rb, tb, depth)
     return Verdict(not reasons, tuple(reasons), cov, float(np.sqrt(s2)), rb, tb, float(front), ratio, depth)
