@@ -58,21 +58,7 @@ def extract_segments(u, v, seg, band, margin, max_gap, min_support, min_len, lab
                 break
             if it == 2:
                 break
-            # contiguous run of the along-line parameters around the middle
-            order = np.argsort(par[:k])
-            ps = par[:k][order]
-            gap = _gap(ps, max_gap)
-            mid = 0
-            best = 1e300
-            for i in range(k):
-                if abs(ps[i]) < best:
-                    best = abs(ps[i])
-                    mid = i
-            lo, hi = mid, mid
-            while lo > 0 and ps[lo] - ps[lo - 1] <= gap:
-                lo -= 1
-            while hi < k - 1 and ps[hi + 1] - ps[hi] <= gap:
-                hi += 1
+            order, ps, lo, hi = _middle_run(par, k, max_gap)  # contiguous run around the middle
             if hi - lo + 1 < min_support:
                 k = hi - lo + 1
                 break
@@ -104,21 +90,7 @@ def extract_segments(u, v, seg, band, margin, max_gap, min_support, min_len, lab
             half = 0.5 * (ps[hi] - ps[lo]) + margin
         if k < min_support:
             continue
-        # final run with the last fit
-        order = np.argsort(par[:k])
-        ps = par[:k][order]
-        gap = _gap(ps, max_gap)
-        mid = 0
-        best = 1e300
-        for i in range(k):
-            if abs(ps[i]) < best:
-                best = abs(ps[i])
-                mid = i
-        lo, hi = mid, mid
-        while lo > 0 and ps[lo] - ps[lo - 1] <= gap:
-            lo -= 1
-        while hi < k - 1 and ps[hi + 1] - ps[hi] <= gap:
-            hi += 1
+        order, ps, lo, hi = _middle_run(par, k, max_gap)  # final run with the last fit
         cnt = hi - lo + 1
         length = ps[hi] - ps[lo]
         if cnt < min_support or length < min_len:
@@ -152,6 +124,27 @@ def _gap(ps, max_gap):  # pragma: no cover - compiled
         return max_gap
     g = np.median(ps[1:] - ps[:-1])
     return min(max(5.0 * g, 3.0), max_gap)
+
+
+@jit
+def _middle_run(par, k, max_gap):  # pragma: no cover - compiled
+    """Sort the along-line parameters ``par[:k]`` and take the contiguous run (gaps <= :func:`_gap`) about the
+    one nearest 0: ``(order, sorted, lo, hi)``, the run ``sorted[lo:hi + 1]``."""
+    order = np.argsort(par[:k])
+    ps = par[:k][order]
+    gap = _gap(ps, max_gap)
+    mid = 0
+    best = 1e300
+    for i in range(k):
+        if abs(ps[i]) < best:
+            best = abs(ps[i])
+            mid = i
+    lo, hi = mid, mid
+    while lo > 0 and ps[lo] - ps[lo - 1] <= gap:
+        lo -= 1
+    while hi < k - 1 and ps[hi + 1] - ps[hi] <= gap:
+        hi += 1
+    return order, ps, lo, hi
 
 
 @jit
