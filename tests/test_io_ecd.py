@@ -485,3 +485,16 @@ def test_recording_with_camera_offset_replaces_only_the_trajectory(tmp_path):
     assert off.camera is rec.camera and off.events is rec.events and off.folder == rec.folder
     np.testing.assert_allclose(off.trajectory.poses_at([0.5])[1], traj.poses_at([0.5])[1] - [0.0, 0.01, 0.0])
     np.testing.assert_array_equal(rec.trajectory.camera_offset, np.zeros(3))  # rec itself unchanged
+
+
+def test_hexadecimal_integers_are_rejected(tmp_path):
+    """pyarrow reads ``0x15`` as 21; the ECD grammar has decimal integers only (found by the fuzz test)."""
+    p = tmp_path / "hex.txt"
+    p.write_bytes(b"1.0 5 9 0\n1.000004253 0x15 9 0\n")
+    with pytest.raises(FormatError, match="line 2"):
+        read_events(p)
+    p.write_bytes(b"1.0 5 9 0\n2.0 6 9 0\n3.0 0x15 9 0\n")
+    assert len(read_events(p, t_end=1.5)) == 1  # a read that stops before the bad row still reads
+    p.write_bytes(b"1.0 5 9 0\n2.0 0X15 9 1\n")
+    with pytest.raises(FormatError, match="line 2"):
+        read_events(p)

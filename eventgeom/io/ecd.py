@@ -226,6 +226,15 @@ def _is_empty(path: Path) -> bool:
     return False
 
 
+def _has_hex_marker(path: Path) -> bool:
+    """Whether the file holds an ``x`` or ``X`` byte: pyarrow reads ``0x15`` as the integer 21, which the ECD
+    grammar (decimal integers) does not allow; no valid file has either byte (one ``memchr`` pass each)."""
+    import mmap
+
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        return m.find(b"x") >= 0 or m.find(b"X") >= 0
+
+
 def read_events(path: str | Path, t_start: float | None = None, t_end: float | None = None,
                 width: int | None = None, height: int | None = None) -> EventArray:
     """Read an ECD ``events.txt`` file (``t x y p`` per line) with a C-backed reader.
@@ -293,6 +302,9 @@ def read_events(path: str | Path, t_start: float | None = None, t_end: float | N
 
     import pyarrow as pa
 
+    if _has_hex_marker(path):  # the exact parser names the line (or, with t_end, reads the valid rows before it)
+        t, x, y, p = _parse_events_python(path, width, height, t_end)
+        return EventArray(t, x, y, p).between(t_start, t_end)
     check = _Validator(path, width, height)
     blocks: list[tuple[NDArray, NDArray, NDArray, NDArray]] = []
     try:
