@@ -25,12 +25,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import time
 from functools import partial
 
 import numpy as np
 
 from eventgeom import PinholeCamera, Pose, frontend
+from eventgeom.experiments.association import median_rate
 from eventgeom.geometry import skew, so3_exp
 from eventgeom.simulate import event_stream, random_line_map, random_trajectory
 from eventgeom.solvers._kernels import jit
@@ -45,18 +45,6 @@ def _lookup_loop(x, y, tab, width):  # pragma: no cover - compiled
     for e in range(x.shape[0]):
         acc += tab[y[e] * width + x[e], 0]
     return acc
-
-
-def _median_rate(fn, n: int, repeat: int) -> tuple[float, float]:
-    """Events per second of wall time and of CPU time (medians of ``repeat`` runs after a warm-up)."""
-    fn()
-    ts, cs = [], []
-    for _ in range(repeat):
-        t, c = time.perf_counter(), time.process_time()
-        fn()
-        ts.append(time.perf_counter() - t)
-        cs.append(time.process_time() - c)
-    return n / float(np.median(ts)), n / max(float(np.median(cs)), 1e-9)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,9 +80,9 @@ def main(argv: list[str] | None = None) -> int:
                      partial(frontend.associate, ev, CAM, m, pred, vel, t0=tm, covariance=cov),
                      partial(frontend.process_window, ev, CAM, m, pose, vel, t0=tm),
                      partial(frontend.process_window, ev, CAM, m, pred, vel, t0=tm, covariance=cov)]
-            rates = [_median_rate(c, n, args.repeat) for c in calls]
+            rates = [median_rate(c, n, args.repeat) for c in calls]
             tab = frontend.pixel_table(CAM).uv
-            ref = _median_rate(partial(_lookup_loop, ev.x, ev.y, tab, CAM.width), n, args.repeat)
+            ref = median_rate(partial(_lookup_loop, ev.x, ev.y, tab, CAM.width), n, args.repeat)
             cells = "".join(f"{f'{w / 1e6:.2f} / {c / 1e6:.2f}':>14}" for w, c in rates)
             print(f"{kind:<8}{speed:>6g}{n:>9}{cells}{ref[1] / 1e6:>12.0f}", flush=True)
     return 0

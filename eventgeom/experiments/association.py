@@ -27,7 +27,7 @@ from ..linemap import LineMap
 from ..simulate import EventStream, event_stream, random_line_map, random_trajectory
 
 __all__ = ["CAMERA", "AssociationWindow", "association_window", "score", "association_trials", "throughput",
-           "plot_precision_recall", "plot_association"]
+           "median_rate", "plot_precision_recall", "plot_association"]
 
 #: The evaluation camera: 640 x 480, f = 500 px, radial distortion.
 CAMERA = PinholeCamera.from_params(500.0, 500.0, 319.5, 239.5, 640, 480, dist=(-0.1, 0.02, 0.0, 0.0, 0.0))
@@ -153,7 +153,9 @@ def association_trials(n_seeds: int = 4, fast: bool | None = None, *, kinds: Any
     return out
 
 
-def _rates(fn: Any, n: int, repeat: int) -> tuple[float, float]:
+def median_rate(fn: Any, n: int, repeat: int) -> tuple[float, float]:
+    """Events per second of wall time and of CPU time of ``fn()`` on ``n`` events (medians of ``repeat`` runs
+    after a warm-up)."""
     fn()
     ts, cs = [], []
     for _ in range(repeat):
@@ -180,7 +182,7 @@ def throughput(repeat: int = 5, speeds: Any = (300.0, 1000.0), kinds: Any = ("3d
                 pose, cov = (w.pose, None) if pred == "true" else (w.predicted, w.covariance)
                 for step, fn in (("associate", associate), ("process_window", process_window)):
                     call = partial(fn, ev, CAMERA, w.line_map, pose, w.velocity, t0=w.t0, covariance=cov)
-                    wall, cpu = _rates(call, n, repeat)
+                    wall, cpu = median_rate(call, n, repeat)
                     rows.append(dict(speed=speed, kind=kind, step=step, prediction=pred, events=n,
                                      wall_Mev_s=wall / 1e6, cpu_Mev_s=cpu / 1e6))
     return pd.DataFrame(rows)
