@@ -214,7 +214,7 @@ def test_p3l_rotations_exact_on_noise_free_samples():
 
 
 def test_real_poly_roots_against_numpy():
-    from eventgeom.solvers._numba.abs_pol import real_poly_roots
+    from eventgeom.solvers._numba.p3l import real_poly_roots
 
     rng = np.random.default_rng(12)
     out = np.empty(8)
@@ -376,7 +376,7 @@ def test_screen_forms_and_front_check(scenes):
     accepts the true pose on right slices and rejects the pose turned half a turn about the optical
     axis's normal (every point behind the camera)."""
     from eventgeom.geometry import so3_exp
-    from eventgeom.robust import _kernels
+    from eventgeom.robust import _search_kernels
     from eventgeom.robust._pose import SCREEN
 
     rng = np.random.default_rng(18)
@@ -398,12 +398,13 @@ def test_screen_forms_and_front_check(scenes):
     flip = np.diag([-1.0, 1.0, -1.0])  # half a turn about the camera's y axis: z -> -z
     for _ in range(10):
         smp = rng.choice(obs.n_slices, 3, replace=False)
-        assert _kernels._sample_in_front(sc.pose.R, sc.pose.t, est.D, est.Mo, est.sl, smp, est.hm)
-        assert not _kernels._sample_in_front(flip @ sc.pose.R, flip @ sc.pose.t, est.D, est.Mo, est.sl, smp, est.hm)
+        assert _search_kernels._sample_in_front(sc.pose.R, sc.pose.t, est.D, est.Mo, est.sl, smp, est.hm)
+        assert not _search_kernels._sample_in_front(flip @ sc.pose.R, flip @ sc.pose.t, est.D, est.Mo, est.sl, smp,
+                                                    est.hm)
 
 
 def test_dynamic_limit_is_dynamic_iterations():
-    from eventgeom.robust._kernels import dynamic_limit
+    from eventgeom.robust._search_kernels import dynamic_limit
 
     for conf in (0.9, 0.99, 0.9999):
         for n_in in range(0, 21):

@@ -1,7 +1,7 @@
 """Robust absolute pose from one instant's slices: :func:`estimate_pose` (LO-MSAC, compiled search).
 
 Data units are slices (one line at one instant); a minimal sample is 3 slices of 3 distinct lines,
-solved by :func:`~eventgeom.solvers._numba.abs_pol.p3l_rotations` (the orthogonality of the three
+solved by :func:`~eventgeom.solvers._numba.p3l.p3l_rotations` (the orthogonality of the three
 slices as one degree-8 polynomial) with a translation from the sample's events. Candidates are scored
 by every event's distance to its projected line in pixels (normalised distance times ``focal``),
 truncated at the threshold (MSAC), events behind the camera counting as outliers; a slice is an inlier
@@ -26,7 +26,7 @@ from ..observations import Observations
 from ..solvers._common import check_problem, usable_slices
 from ..solvers._numba.abs_pol import pol_slice_arrays
 from ..solvers._verdict import bound_reasons, noise_reasons
-from . import _kernels
+from . import _kernels, _search_kernels
 from ._ransac import DEFAULT_SEED, RansacOptions, RansacResult, ransac
 
 __all__ = ["PoseEstimator", "estimate_pose", "THRESHOLD_PX", "MIN_LINES_FOUND", "ROTATION_BOUND_FOUND_DEG",
@@ -83,7 +83,7 @@ class PoseEstimator:
         _, _, _, G, W, resid, dof = pol_slice_arrays(lines.d, lines.m, obs.slice_line, obs.slice_normal,
                                                       obs.event_slice, obs.event_bearing, np.arange(S), False)[:7]
         self.G, self.W, self.fit_resid, self.fit_dof = G, W, resid, dof
-        self.cnt, self.hm = _kernels.slice_means(obs.event_slice, obs.event_bearing, S)
+        self.cnt, self.hm = _search_kernels.slice_means(obs.event_slice, obs.event_bearing, S)
         order = np.argsort(obs.event_slice, kind="stable")  # events grouped by slice
         self.hs = np.ascontiguousarray(obs.event_bearing[order], dtype=float)
         self.off = np.concatenate([[0], np.cumsum(self.cnt.astype(np.int64))])
@@ -92,7 +92,7 @@ class PoseEstimator:
         self.N = np.ascontiguousarray(obs.slice_normal, dtype=float)
         self.sl = np.ascontiguousarray(obs.slice_line, dtype=np.int64)
         self.Ds = np.ascontiguousarray(self.D[self.sl])
-        self.Q = _kernels.screen_forms(self.N, W, self.cnt, self.thr2, self.f2, SCREEN)
+        self.Q = _search_kernels.screen_forms(self.N, W, self.cnt, self.thr2, self.f2, SCREEN)
         self._args = (lines.d, lines.m, obs.slice_line, obs.event_slice, obs.event_bearing)
         self._pair_tables()
         self.n_pool_lines = int(np.unique(self.sl[self.pool]).size)
@@ -129,17 +129,17 @@ class PoseEstimator:
 
     def _pair_tables(self) -> None:
         """Pairwise parallel and coplanar flags of the lines (L, L), once."""
-        self._dn, self._parallel, self._coplanar = _kernels.pair_tables(
+        self._dn, self._parallel, self._coplanar = _search_kernels.pair_tables(
             np.ascontiguousarray(self.lines.d, dtype=float), np.ascontiguousarray(self.lines.m, dtype=float),
             PARALLEL_TOL)
 
     def generate_models(self, samples: NDArray[np.int64]) -> tuple[Array, Array]:
         """Every real rotation of each sample with its sample's translation ``(R (K, 3, 3), t (K, 3))``."""
-        return _kernels.sample_candidates(self.D, self.Mo, self.sl, self.N, self.G,
+        return _search_kernels.sample_candidates(self.D, self.Mo, self.sl, self.N, self.G,
                                           np.ascontiguousarray(samples, dtype=np.int64))
 
     def score_models(self, models: tuple[Array, Array]) -> tuple[Array, NDArray[np.int64]]:
-        return _kernels.event_scores(self.D, self.Mo, self.sl, self.hs, self.off,
+        return _search_kernels.event_scores(self.D, self.Mo, self.sl, self.hs, self.off,
                                      np.ascontiguousarray(models[0]), np.ascontiguousarray(models[1]),
                                      self.thr2, self.f2, 0.5)
 
@@ -160,7 +160,7 @@ class PoseEstimator:
         log_fail = math.log1p(-options.confidence)
         while done + drawn < limit and stalls < 20:  # stalls: chunks of triples all repeating a line
             u = rng.random((2 * min(limit - done - drawn, 256) + 8, 3))
-            R, t, sc, _, inl, dr, sk, tr, _, nr, limit = _kernels.pose_search(
+            R, t, sc, _, inl, dr, sk, tr, _, nr, limit = _search_kernels.pose_search(
                 u, limit, done + drawn, self.pool, self.D, self.Mo, self.sl, self.N, self.G, self.Q, self.Ds,
                 self.hs, self.off, self.cnt, self.hm, self._parallel, self._coplanar, self._dn, PARALLEL_TOL, self.thr2,
                 self.f2, 0.5, best_s, self.sample_size, self.lo_margin, self.focal, GN_STEPS, options.lo_rounds,
@@ -185,7 +185,7 @@ class PoseEstimator:
 
     def score_model(self, model: tuple[Array, Array]) -> tuple[float, NDArray[np.bool_]]:
         inl = np.zeros(self.num_data, bool)
-        s, _ = _kernels.event_score(self.D, self.Mo, self.sl, self.hs, self.off,
+        s, _ = _search_kernels.event_score(self.D, self.Mo, self.sl, self.hs, self.off,
                                     np.array(model[0], dtype=float),
                                     np.array(model[1], dtype=float), self.thr2, self.f2, 0.5, inl)
         return float(s), inl
@@ -195,7 +195,7 @@ class PoseEstimator:
         it does not improve."""
         if np.count_nonzero(np.bincount(self.sl[inliers], minlength=3)) < 3:  # fewer than 3 distinct lines
             return model
-        R, t, _, _ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
+        R, t, _, _ = _search_kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers,
                                                 np.array(model[0], dtype=float),
                                                 np.array(model[1], dtype=float), self.focal, GN_STEPS)
         return R, t
@@ -205,7 +205,7 @@ class PoseEstimator:
         """:meth:`score_model`, then up to ``rounds`` of :meth:`refine_model` and re-scoring while the
         score decreases (compiled, one call). Returns the model, its score, inlier slices (S,) and the
         refinements run."""
-        R, t, sc, inl, n_ref = _kernels.pose_local_opt(
+        R, t, sc, inl, n_ref = _search_kernels.pose_local_opt(
             self.D, self.Mo, self.sl, self.G, self.hs, self.off, np.array(model[0], dtype=float),
             np.array(model[1], dtype=float), self.thr2, self.f2, 0.5, self.focal, GN_STEPS, rounds)
         return (R, t), float(sc), inl, int(n_ref)
@@ -216,13 +216,13 @@ class PoseEstimator:
         optimisation (the per-event distance rows' ``J'J`` exactly). Returns ``reliable``, ``reasons``,
         ``rotation_bound_deg``, ``translation_bound``, ``covariance`` (6, 6; ``(delta, t)``)."""
         R, t = np.array(model[0], dtype=float), np.array(model[1], dtype=float)
-        _, _, _, JtJ = _kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers, R, t, 1.0, 0)
-        E, front, sse, fit, dof_fit, depth = _kernels.verdict_terms(
+        _, _, _, JtJ = _search_kernels.pose_gauss_newton(self.D, self.Mo, self.sl, self.G, inliers, R, t, 1.0, 0)
+        E, front, sse, fit, dof_fit, depth = _search_kernels.verdict_terms(
             self.D, self.Mo, self.sl, self.N, self.obs.event_slice, self.obs.event_bearing, inliers, R, t)
         s2_pose = sse / max(E - 6, 1)
         s2_fit = fit / dof_fit if dof_fit > 0 else math.nan
         reasons, _, s2 = noise_reasons(front, s2_pose, s2_fit, dof_fit)
-        cov, rb, tb = _kernels.pose_bounds(JtJ, s2, R, t)
+        cov, rb, tb = _search_kernels.pose_bounds(JtJ, s2, R, t)
         reasons += bound_reasons(rb, tb, depth)
         return {"reliable": not reasons, "reasons": tuple(reasons), "rotation_bound_deg": rb,
                 "translation_bound": tb, "covariance": cov}

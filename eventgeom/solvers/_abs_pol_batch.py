@@ -146,7 +146,7 @@ def abs_pol_minimal_rotations(lines: Lines3D, obs: Observations, slices: Any) ->
     ``n_s . (R d_s) = 0`` for the three slices of a row of ``slices``, solved as one degree-8
     polynomial (``R = Q_n' Rz(alpha) Rx(beta) Q_d`` meets the first equation; ``beta`` eliminated
     from the other two; real roots by Sturm bisection and Newton,
-    :func:`~eventgeom.solvers._numba.abs_pol.p3l_rotations`). No translation, cost, ranking, polish
+    :func:`~eventgeom.solvers._numba.p3l.p3l_rotations`). No translation, cost, ranking, polish
     or second pass (see :func:`abs_pol_minimal_batch` for those).
 
     Parameters
@@ -164,7 +164,7 @@ def abs_pol_minimal_rotations(lines: Lines3D, obs: Observations, slices: Any) ->
     count : ndarray of int, shape (B,)
         Real solutions of each sample (0 to 8; 0 for a degenerate triple, e.g. parallel lines).
     """
-    from ._numba.abs_pol import p3l_rotations_batch  # numba on first use (docs/architecture.md)
+    from ._numba.p3l import p3l_rotations_batch  # numba on first use (docs/architecture.md)
 
     idx = np.asarray(slices)
     _batch_check(lines, obs, idx, "abs_pol_minimal_rotations")
